@@ -581,6 +581,19 @@ def runs(tmp_path_factory, built_fmu):
     return w
 
 
+def _keeps_signals(process) -> bool:
+    """Whether ``process`` has installed railride's SIGTERM handler (the first thing its entry
+    point does, :func:`railride.interrupts.defer_signals_until_main`): the SigCgt mask of
+    /proc/PID/status. Before that, a SIGTERM would kill the interpreter outright."""
+    try:
+        status = Path(f"/proc/{process.pid}/status").read_text()
+    except OSError:
+        return False
+    caught = int(next(line for line in status.splitlines() if line.startswith("SigCgt:"))
+                 .split()[1], 16)
+    return bool(caught & (1 << (signal.SIGTERM - 1)))
+
+
 def _when(predicate, process, timeout=60.0):
     deadline = time.monotonic() + timeout
     while not predicate():
@@ -597,13 +610,16 @@ def test_every_command_honours_sigint_and_sigterm(runs, tmp_path):
     fmu = w / "artifacts" / "RailVehicle.fmu"
     jobs = {
         # signalled a moment into the work (imports take most of a second here) ...
-        "wz": (["wz", w / "long.mcap", "--json"], signal.SIGINT, None),
-        "reference": (["reference", "--speeds", "20:300:0.005", "--json"], signal.SIGTERM, None),
-        "build-fmu": (["build-fmu", "--out", tmp_path / "b" / "x.fmu"], signal.SIGTERM, None),
+        "wz": (["wz", w / "long.mcap", "--json"], signal.SIGINT, 1.5),
+        "reference": (["reference", "--speeds", "20:300:0.005", "--json"], signal.SIGTERM, 1.5),
+        "build-fmu": (["build-fmu", "--out", tmp_path / "b" / "x.fmu"], signal.SIGTERM, 1.5),
+        # (convert is done about 0.3 s after its imports on a quiet machine, so it is signalled
+        # during them: the signal kept until main runs ends it like any other; a conversion
+        # interrupted while it writes: tests/test_measured.py)
         "convert": (["convert", w / "long.csv", "--out", tmp_path / "c.mcap", "--quiet"],
-                    signal.SIGINT, None),
+                    signal.SIGINT, 0.0),
         "track": (["track", "synth", "--out", tmp_path / "p.csv", "--length-m", "2e7"],
-                  signal.SIGTERM, None),
+                  signal.SIGTERM, 1.5),
         # ... or once their work shows
         "simulate": (["simulate", "--fmu", fmu, "--out", tmp_path / "sim.mcap", "--duration-s",
                       "3000", "--quiet"], signal.SIGTERM,
@@ -621,9 +637,12 @@ def test_every_command_honours_sigint_and_sigterm(runs, tmp_path):
     started = {name: (_spawn(argv, w, tmp), sig, ready, time.monotonic())
                for name, (argv, sig, ready) in jobs.items()}
     for name, (process, sig, ready, t0) in started.items():
-        if ready is None:
-            # a moment into the work (imports take most of a second on this machine)
-            while time.monotonic() < t0 + 1.5:
+        # a signal before the entry point's first line would kill the interpreter, not railride:
+        # under load the interpreter's own start can take longer than any fixed delay
+        _when(lambda: _keeps_signals(process), process)
+        if not callable(ready):
+            # a moment into the work [s after the start]
+            while time.monotonic() < t0 + ready:
                 time.sleep(0.05)
         else:
             _when(ready, process)
