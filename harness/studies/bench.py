@@ -565,16 +565,11 @@ def _cpu_s() -> float:
 
 
 def _sweep_once(n_workers: int, sweep, fmu: Path, folder: Path) -> dict:
-    """One sweep on a fresh local cluster: wall time of the runs [s], point times [s]."""
-    import logging
+    """One sweep on a fresh local cluster, as ``railride sweep --workers N`` starts it: wall time
+    of the runs [s], point times [s]."""
+    from railride.studies.sweep import STORE_NAME, PointStore, dask_client, run_sweep
 
-    from distributed import Client, LocalCluster
-
-    from railride.studies.sweep import STORE_NAME, PointStore, run_sweep
-
-    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                      dashboard_address=":0", silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as client:
+    with dask_client(workers=n_workers) as client:
         cpu_before = client.run(_cpu_s)
         summary = run_sweep(sweep, folder, client, fmu=fmu)
         cpu_after = client.run(_cpu_s)

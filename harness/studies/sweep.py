@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
+import dask
 from distributed import Client, LocalCluster, as_completed, get_worker
 from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -537,7 +538,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     The local cluster has ``workers`` processes (default: one per core) of one thread each, and
     Dask's default memory limit, the machine's memory shared equally: a worker that exceeds it
     is restarted by its nanny and its point retried, then recorded as failed. Workers log only
-    critical messages (their errors are recorded with the points).
+    critical messages (their errors are recorded with the points), and their statistical
+    profiler (the dashboard's Profile page) is off: it samples the task thread's stack every
+    10 ms, which made a point 15-50 % slower here (a cluster of one's own: set
+    ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` where its workers start).
 
     A scheduler is first asked for its identity with a deadline (:func:`probe_scheduler`), so
     a wrong address fails within seconds with one line.
@@ -562,8 +566,9 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         return
     n = check_workers(workers)
     # the scheduler's HTTP server starts in any case: a free port, as 8787 may be another's
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster, \
+    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+            LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                         dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster, \
             Client(cluster) as client:
         yield client
 
