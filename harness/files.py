@@ -217,6 +217,26 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
 _UNDATED = {".pdf": {"CreationDate": None}, ".svg": {"Date": None}}
 
 
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (figures go to files; no screen is needed),
+    imported when a command first draws."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def write_csv(frame, path: str | os.PathLike, float_format: str | None = "%.6g") -> Path:
+    """A pandas DataFrame as CSV without its index, written atomically; floats to 6
+    significant digits unless ``float_format`` says otherwise (None: every digit)."""
+    path = Path(path)
+    with atomic_output(path) as temporary:
+        frame.to_csv(temporary, index=False, float_format=float_format)
+    return path
+
+
 def save_figure(fig, path: str | os.PathLike, **kwargs) -> Path:
     """``fig.savefig`` atomically and reproducibly (no creation date; SVG element ids from a
     fixed salt, not a random one); ``path`` as a Path."""

@@ -38,7 +38,7 @@ from pathlib import Path
 from railride.carbody import check_carbody_value
 from railride.cli.args import parse_range
 from railride.errors import UserError
-from railride.files import atomic_output, check_output_dir, make_dir, write_text
+from railride.files import check_output_dir, make_dir, write_csv, write_text
 from railride.fmi.runner import check_fmu
 from railride.fmi.simulate import log_bytes
 from railride.limits import check_disk_space, check_memory
@@ -155,9 +155,7 @@ def run(args: argparse.Namespace) -> int:
         log_dir = make_dir(args.out / "logs", "--out") if args.keep_logs else Path(tmp)
         results = run_validation(cases, settings, args.fmu, log_dir, progress)
     frame = table(results)
-    csv = args.out / "validation.csv"
-    with atomic_output(csv) as temporary:
-        frame.to_csv(temporary, index=False, float_format="%.6g")
+    csv = write_csv(frame, args.out / "validation.csv")
     files = [csv] + write_plots(results, args.out)
     md = args.out / "validation.md"
     files.append(md)

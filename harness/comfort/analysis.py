@@ -17,7 +17,7 @@ import numpy as np
 from railride.comfort import ride_index, standards
 from railride.data.tables import Table, is_table, read_table
 from railride.errors import UserError
-from railride.files import atomic_output, save_figure
+from railride.files import atomic_output, pyplot, save_figure
 from railride.log.reader import RecordBuffer, Recovery, SignalReader, UniformSampler
 
 DEFAULT_TOPIC = "/carbody/acceleration"
@@ -592,10 +592,7 @@ def write_csv(analysis: Analysis, path: Path) -> None:
 
 def write_plot(analysis: Analysis, path: Path) -> None:
     """PNG: acceleration PSD, weighting curves, and Wz per window (per record without windows)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, (ax_psd, ax_w, ax_wz) = plt.subplots(3, 1, figsize=(9, 11), constrained_layout=True)
     f = analysis.f_lines_hz
     for s, psd in zip(analysis.signals, analysis.psd_m2_s4_per_hz):

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from railride.comfort.ride_index import INDICES
-from railride.files import atomic_output, make_dir, save_figure, write_text
+from railride.files import make_dir, pyplot, save_figure, write_csv, write_text
 from railride.studies import reference
 from railride_model.parameters import VehicleParameters
 from railride_model.track import TRACK_QUALITY_A
@@ -304,27 +304,15 @@ def write_tables(study: BendingStudy, out: Path) -> list[Path]:
     """The CSV tables (long format except psd.csv, one column per curve)."""
     paths = []
     for key, frame in _tables(study).items():
-        path = out / TABLE_FILES[key]
-        with atomic_output(path) as temporary:
-            frame.to_csv(temporary, index=False, float_format="%.6g")
-        paths.append(path)
+        paths.append(write_csv(frame, out / TABLE_FILES[key]))
     return paths
 
 
 # ----------------------------------------------------------------------------- figures
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def write_figures(study: BendingStudy, out: Path) -> list[Path]:
     """Maps over bending frequency and speed, curves, profiles, worst points, damping, PSDs."""
-    plt = _pyplot()
+    plt = pyplot()
     g = study.grid
     paths = []
 

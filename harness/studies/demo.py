@@ -14,7 +14,7 @@ from fmpy import read_model_description
 
 from railride.comfort import ride_index
 from railride.comfort.analysis import DEFAULT_TOPIC
-from railride.files import save_figure
+from railride.files import pyplot, save_figure
 from railride.fmi.simulate import SimulationConfig, simulate
 from railride.log.reader import read_log
 from railride.studies import reference
@@ -111,10 +111,7 @@ def print_wz_table(analysis, expected: dict[str, np.ndarray]) -> None:
 
 def write_plot(log_path: Path, analysis, params: VehicleParameters, path: Path) -> None:
     """PNG: the accelerations at POINTS over the run, and their PSD against the reference."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     series = read_log(log_path, [DEFAULT_TOPIC])[DEFAULT_TOPIC]
     t = series.log_time_ns * 1e-9
     fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8), constrained_layout=True)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from railride.comfort.ride_index import INDICES, METHODS, PSD_DEGREE
-from railride.files import atomic_output, make_dir, save_figure, write_text
+from railride.files import make_dir, pyplot, save_figure, write_csv, write_text
 from railride.studies import reference
 from railride.studies.demo import mode_label
 from railride_model.track import NORMALISATIONS, ore_b176_psd
@@ -393,23 +393,11 @@ def write_tables(study: Study, filtering: GeometricFiltering, out: Path) -> list
     """The CSV tables, long format: one row per value, with index, method and normalisation."""
     paths = []
     for key, frame in _tables(study, filtering).items():
-        path = out / TABLE_FILES[key]
-        with atomic_output(path) as temporary:
-            frame.to_csv(temporary, index=False, float_format="%.6g")
-        paths.append(path)
+        paths.append(write_csv(frame, out / TABLE_FILES[key]))
     return paths
 
 
 # ----------------------------------------------------------------------------- figures
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 def _title(index: str, method: str, norm: str) -> str:
     return f"{_LABELS[index]}, {_METHOD_LABELS[method]}, {_NORM_LABELS[norm]}"
@@ -438,7 +426,7 @@ def _curve_rows(grid: StudyGrid):
 
 def write_figures(study: Study, filtering: GeometricFiltering, out: Path) -> list[Path]:
     """Figs. 4-10 for each index and figure reading, and the optimum and filter figures."""
-    plt = _pyplot()
+    plt = pyplot()
     g, model = study.grid, study.model
     paths = []
 

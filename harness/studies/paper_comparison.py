@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from railride.comfort.ride_index import INDICES
-from railride.files import atomic_output, save_figure, write_text
+from railride.files import pyplot, save_figure, write_csv, write_text
 from railride.studies import paper, paper_readings
 from railride.studies.published import TABLE5_FILE, TEXT_FILE, Table5, load_table5, load_text
 
@@ -669,11 +669,8 @@ def write_comparison(out: Path) -> list[Path]:
     inputs = load_inputs(out)
     frame = side_by_side(inputs)
     paths = []
-    table = out / COMPARISON_FILES["table"]
-    with atomic_output(table) as temporary:
-        frame.to_csv(temporary, index=False, float_format="%.6g")
-    paths.append(table)
-    plt = paper._pyplot()
+    paths.append(write_csv(frame, out / COMPARISON_FILES["table"]))
+    plt = pyplot()
     for key, make in (("table_figure", lambda: _table_figure(plt, inputs, frame)),
                       ("search_figure", lambda: _search_figure(plt, inputs)),
                       ("minima_figure", lambda: _minima_figure(plt, inputs))):

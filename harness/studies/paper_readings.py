@@ -664,12 +664,7 @@ def write_search(result: Search, out) -> list:
     """The search's tables as CSV files in ``out`` (written atomically); their paths."""
     from pathlib import Path
 
-    from railride.files import atomic_output
+    from railride.files import write_csv
 
-    paths = []
-    for attribute, name in SEARCH_FILES.items():
-        path = Path(out) / name
-        with atomic_output(path) as temporary:
-            getattr(result, attribute).to_csv(temporary, index=False, float_format="%.6g")
-        paths.append(path)
-    return paths
+    return [write_csv(getattr(result, attribute), Path(out) / name)
+            for attribute, name in SEARCH_FILES.items()]

@@ -38,7 +38,8 @@ from railride.comfort.analysis import DEFAULT_TOPIC, analyse
 from railride.comfort.ride_index import INDICES, METHODS
 from railride.errors import UserError
 from railride.fmi.build import embedded_hash, ensure_fmu, file_sha256
-from railride.files import atomic_output, check_output_dir, make_dir, save_figure, write_text
+from railride.files import (atomic_output, check_output_dir, make_dir, pyplot, save_figure,
+                            write_csv, write_text)
 from railride.fmi.runner import FmuRunner, check_fmu
 from railride.fmi.simulate import (
     MIN_SAMPLE_RATE_HZ,
@@ -882,12 +883,10 @@ def write_outputs(out_dir: Path, sweep: Sweep, points: Sequence[SweepPoint],
     """results.csv, results.parquet, failures.csv, plots/ and manifest.json of the grid."""
     table = results_table(points, keys, records)
     failures = failures_table(points, keys, records)
-    with atomic_output(out_dir / "results.csv") as temporary:
-        table.to_csv(temporary, index=False)
+    write_csv(table, out_dir / "results.csv", float_format=None)
     with atomic_output(out_dir / "results.parquet") as temporary:
         table.to_parquet(temporary, index=False)
-    with atomic_output(out_dir / "failures.csv") as temporary:
-        failures.to_csv(temporary, index=False)
+    write_csv(failures, out_dir / "failures.csv", float_format=None)
     plots = plot_results(table, out_dir / "plots")
     finished = sum(1 for k in keys if records.get(k, {}).get("status") == "ok")
     manifest = {
@@ -933,12 +932,9 @@ def plot_results(table, folder: Path) -> list[Path]:
     table = table.dropna(subset=["zeta_secondary"])  # a foreign FMU without eq. (48) ratios
     if table.empty:
         return []
-    import matplotlib
     import pandas as pd
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     folder.mkdir(exist_ok=True)
     written = []
     table = table.assign(track=[f"{spectrum}{'' if pd.isna(c) else int(c)}" for spectrum, c

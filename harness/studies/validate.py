@@ -16,7 +16,7 @@ import numpy as np
 
 from railride.comfort.ride_index import INDICES, METHODS, wz_from_signal
 from railride.errors import RunError, UserError
-from railride.files import save_figure
+from railride.files import pyplot, save_figure
 from railride.fmi.runner import FmuRunner
 from railride.fmi.simulate import (
     MIN_SAMPLE_RATE_HZ,
@@ -319,18 +319,9 @@ def table(results: list[CaseResult]):
     return pd.DataFrame(rows)
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def write_plots(results: list[CaseResult], out: Path) -> list[Path]:
     """Wz time vs frequency domain, deviations in sigma, and the start-up transients."""
-    plt = _pyplot()
+    plt = pyplot()
     paths = []
     # one row of panels per track and carbody (rigid, or flexible at one bending frequency)
     groups = list(dict.fromkeys((r.case.track, r.case.bending_frequency_hz) for r in results))
@@ -394,7 +385,7 @@ def write_plots(results: list[CaseResult], out: Path) -> list[Path]:
 def write_transient_plot(results: list[CaseResult], path: Path) -> Path:
     """The start-up transients of the runs: the envelope of |difference| over the RMS (its
     largest value in each TRANSIENT_ENVELOPE_S), at the middle of each window, against time."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(POINTS), figsize=(14, 4.2), sharey=True,
                              constrained_layout=True)
     fig.suptitle("start-up transient: simulator started quasi-statically minus the steady logged "

@@ -169,12 +169,9 @@ def analyse_profile(profile: Profile) -> ProfileAnalysis:
 
 def write_psd_plot(analysis: ProfileAnalysis, path) -> None:
     """The profile's PSD against the standard spectra over wavelength, D1 and D2 shaded."""
-    import matplotlib
+    from railride.files import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from railride.files import save_figure
+    plt = pyplot()
 
     omega = np.asarray(analysis.psd.omega_rad_m)
     wavelength = 2 * np.pi / omega
