@@ -485,8 +485,13 @@ def score(evaluation: Evaluation, table: Table5, slips, consts):
                          "needed_psd_factor": needed ** (1.0 / degree)})
     frame = pd.DataFrame(rows)
     order = ["n_reproduced", "n_zeta_tol", "zeta_mean_abs", "wz_log_rms"]
-    return frame.sort_values(["index"] + order, ascending=[True, False, False, True, True],
-                             kind="stable", ignore_index=True)
+    # sorted on the measures to 9 significant digits: readings that tie in exact arithmetic
+    # (the same optimal zeta at every entry) are ordered by the next measure, not by the last
+    # bits of their rounding, which differ between machines
+    rounded = frame.assign(**{c: [float(f"{v:.9g}") for v in frame[c]] for c in order})
+    ranked = rounded.sort_values(["index"] + order, ascending=[True, False, False, True, True],
+                                 kind="stable").index
+    return frame.loc[ranked].reset_index(drop=True)
 
 
 def measure(evaluation: Evaluation, table: Table5, slip: Slip, index: str, form_key: str,
