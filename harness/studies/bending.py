@@ -213,7 +213,6 @@ def _index_of(values, value) -> int:
 def worst_points(r: VehicleResults) -> dict:
     """Per measure: the worst of the three points (index into POINTS) and the worst abscissa [m]
     over the map grid (bending frequencies x speeds), and whether the latter is in the middle."""
-    g = r.grid
     out = {}
     for measure in _MEASURES:
         of_three = np.argmax(r.maps[measure], axis=-1)                       # (f, V)
@@ -604,7 +603,7 @@ def _vehicle_summary(r: VehicleResults) -> list[str]:
             values = r.series["comfort"][a, :, s250, k]
             lines.append(f"{_f_label(f_v)}, {point}: {values[0]:.2f} → " + ", ".join(
                 f"{v:.2f}" for v in values[1:]))
-    out += [f"- Secondary dampers' series stiffness k_s = "
+    out += ["- Secondary dampers' series stiffness k_s = "
             + ", ".join(f"{k:.0e}" for k in g.series_stiffnesses_n_m[1:])
             + f" N/m against Kelvin-Voigt, ride comfort Wz at {g.table_speeds_kmh[-1]:g} km/h: "
             + "; ".join(lines) + "."]

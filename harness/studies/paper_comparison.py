@@ -162,7 +162,6 @@ def _entries_summary(inputs: Inputs, reading, index):
 # ----------------------------------------------------------------------------- sections
 
 def _slips_section(inputs: Inputs) -> list[str]:
-    table, text = inputs.paper, inputs.text
     out = ["## The paper's table read from its own numbers", ""]
     rows = []
     for point in POINTS:
