@@ -14,7 +14,9 @@ Two modes, both used from the main thread:
 
 Between the start of the process and :func:`railride.cli.main` (the imports take most of a
 second), :func:`defer_signals_until_main` keeps a signal for main to raise as soon as it runs,
-so that an early Ctrl-C also ends with one line and 130 rather than a traceback from an import.
+so that an early Ctrl-C also ends with one line and 130 rather than a traceback from an import;
+main itself imports the command's module under :func:`keep_signals` and raises what was kept
+before the command starts.
 
 A long computation outside an FMU needs nothing: Python checks for signals between
 instructions, so it is interrupted within a fraction of a second as long as no single numpy
@@ -50,6 +52,22 @@ def defer_signals_until_main() -> None:
     main raises what was kept with :func:`raise_deferred`."""
     for s in SIGNALS:
         signal.signal(s, _keep_early)
+
+
+@contextmanager
+def keep_signals() -> Iterator[None]:
+    """While in the block, SIGINT and SIGTERM are kept for :func:`raise_deferred` (main imports
+    the command's module in such a block: a library that swallows every exception in its
+    import, with a bare ``except:``, would otherwise lose an interrupt raised there)."""
+    if not _in_main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, _keep_early) for s in SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def raise_deferred() -> None:

@@ -1,6 +1,7 @@
 """Output paths: inputs never overwritten, folders checked up front, files written atomically;
 and the one-line errors and exit codes of :func:`railride.cli.main`."""
 
+import importlib
 import os
 import signal
 import types
@@ -200,5 +201,27 @@ def test_a_signal_during_the_imports_ends_main_with_one_line(capsys):
     finally:
         for s, h in saved.items():
             signal.signal(s, h)
+    out, err = capsys.readouterr()
+    assert (out, err) == ("", "railride reference: interrupted by SIGTERM\n")
+
+
+def test_a_signal_while_main_imports_the_command_is_not_lost(monkeypatch, capsys):
+    """main imports the command's module with signals kept: an interrupt that arrives there
+    ends the command before it starts even if the library being imported swallows every
+    exception (a bare ``except:``, as some do), where it would have been lost and the
+    command run to its end (seen once: a SIGTERMed ``reference`` that went on computing)."""
+    real_import = importlib.import_module
+
+    def import_module(name, *args):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)  # Python runs the handler as kill returns
+        except BaseException:  # noqa: BLE001 - the library's bare except
+            pass
+        return real_import(name, *args)
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    monkeypatch.setattr(importlib, "import_module", import_module)
+    assert cli.main(["reference", "--speed-kmh", "160"]) == 130
+    assert {s: signal.getsignal(s) for s in saved} == saved
     out, err = capsys.readouterr()
     assert (out, err) == ("", "railride reference: interrupted by SIGTERM\n")

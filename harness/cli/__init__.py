@@ -27,7 +27,7 @@ import sys
 import traceback
 
 from railride.errors import RunError, UserError
-from railride.interrupts import interrupt_on_signals, raise_deferred
+from railride.interrupts import interrupt_on_signals, keep_signals, raise_deferred
 from railride_model.parameters import ParameterError
 
 #: subcommand name -> module implementing it
@@ -117,31 +117,32 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: {kind}{message}", file=sys.stderr)
         return code
 
-    with interrupt_on_signals():
-        try:
-            raise_deferred()
+    try:
+        with keep_signals():
             parser = build_parser(command if command in COMMANDS else None)
             args = parser.parse_args(argv)
+        with interrupt_on_signals():
+            raise_deferred()
             code = int(args._run(args) or 0)
             sys.stdout.flush()
             return code
-        except (UserError, ParameterError) as exc:
-            return fail("error: ", exc, 2)
-        except RunError as exc:
-            return fail("error: ", exc, 1)
-        except KeyboardInterrupt as exc:
-            return fail("", str(exc) or "interrupted by SIGINT", 130)
-        except BrokenPipeError:
-            # the reader of stdout went away (railride reference | head): nothing left to say
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-            return 1
-        except OSError as exc:
-            return fail("error: ", describe_os_error(exc), 2 if exc.errno in _PATH_ERRORS else 1)
-        except MemoryError:
-            return fail("error: ", "out of memory", 1)
-        except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback on --debug
-            return fail("internal error: ", f"{type(exc).__name__}: {exc} (--debug shows the "
-                        f"traceback)", 1)
+    except (UserError, ParameterError) as exc:
+        return fail("error: ", exc, 2)
+    except RunError as exc:
+        return fail("error: ", exc, 1)
+    except KeyboardInterrupt as exc:
+        return fail("", str(exc) or "interrupted by SIGINT", 130)
+    except BrokenPipeError:
+        # the reader of stdout went away (railride reference | head): nothing left to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except OSError as exc:
+        return fail("error: ", describe_os_error(exc), 2 if exc.errno in _PATH_ERRORS else 1)
+    except MemoryError:
+        return fail("error: ", "out of memory", 1)
+    except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback on --debug
+        return fail("internal error: ", f"{type(exc).__name__}: {exc} (--debug shows the "
+                    f"traceback)", 1)
 
 
 def leave(code: int) -> None:
