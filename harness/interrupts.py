@@ -35,10 +35,6 @@ from railride.errors import Interrupted
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def _in_main_thread() -> bool:
-    return threading.current_thread() is threading.main_thread()
-
-
 #: signals that arrived before main() took over (see defer_signals_until_main)
 _EARLY: list[int] = []
 
@@ -55,19 +51,27 @@ def defer_signals_until_main() -> None:
 
 
 @contextmanager
-def keep_signals() -> Iterator[None]:
-    """While in the block, SIGINT and SIGTERM are kept for :func:`raise_deferred` (main imports
-    the command's module in such a block: a library that swallows every exception in its
-    import, with a bare ``except:``, would otherwise lose an interrupt raised there)."""
-    if not _in_main_thread():
+def _handled_by(handler) -> Iterator[None]:
+    """While in the block, SIGINT and SIGTERM go to ``handler``; the previous handlers after it.
+    Outside the main thread, where no handler can be installed, nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {s: signal.signal(s, _keep_early) for s in SIGNALS}
+    previous = {s: signal.signal(s, handler) for s in SIGNALS}
     try:
         yield
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+
+
+@contextmanager
+def keep_signals() -> Iterator[None]:
+    """While in the block, SIGINT and SIGTERM are kept for :func:`raise_deferred` (main imports
+    the command's module in such a block: a library that swallows every exception in its
+    import, with a bare ``except:``, would otherwise lose an interrupt raised there)."""
+    with _handled_by(_keep_early):
+        yield
 
 
 def raise_deferred() -> None:
@@ -79,19 +83,12 @@ def raise_deferred() -> None:
 @contextmanager
 def interrupt_on_signals() -> Iterator[None]:
     """While in the block, SIGINT and SIGTERM raise :class:`Interrupted` ("interrupted by ...")."""
-    if not _in_main_thread():
-        yield
-        return
 
     def handler(signum, _frame):
         raise Interrupted(f"interrupted by {signal.Signals(signum).name}")
 
-    previous = {s: signal.signal(s, handler) for s in SIGNALS}
-    try:
+    with _handled_by(handler):
         yield
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 class SignalStop(threading.Event):
@@ -113,17 +110,10 @@ def stop_on_signals(stop: SignalStop | None = None) -> Iterator[SignalStop]:
     is only set by whoever holds it.
     """
     stop = SignalStop() if stop is None else stop
-    if not _in_main_thread():
-        yield stop
-        return
 
     def handler(signum, _frame):
         stop.signal_name = signal.Signals(signum).name
         stop.set()
 
-    previous = {s: signal.signal(s, handler) for s in SIGNALS}
-    try:
+    with _handled_by(handler):
         yield stop
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
