@@ -3,6 +3,7 @@
 import hashlib
 import json
 import shutil
+import time
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 
@@ -22,7 +23,9 @@ from railride.studies.sweep import (
     Sweep,
     SweepPoint,
     register_fmu,
+    run_point,
     run_sweep,
+    stop_points,
 )
 from railride.comfort.analysis import DEFAULT_TOPIC, analyse
 
@@ -236,6 +239,30 @@ def test_worker_plugin_extracts_in_worker_scratch_and_cleans_up(client, built_fm
     assert len({folder for folder, _, _ in folders.values()}) == 2  # one folder per worker
     client.unregister_worker_plugin(name)
     assert not any(Path(folder).exists() for folder, _, _ in folders.values())
+
+
+def test_stopping_a_sweep_ends_its_points_in_flight(client, built_fmu):
+    """stop_points (what an interrupted sweep runs on every worker) ends the sweep's running
+    point after its current step, long before its end; another sweep's points run on."""
+    name = register_fmu(client, built_fmu)
+    long = replace(TINY.points()[0], duration_s=3000.0, sample_rate_hz=500.0)  # ~30 s of work
+    future = client.submit(run_point, long, "long", plugin_name=name, log_dir=None, call="a",
+                           pure=False)
+
+    def started(dask_worker):
+        return "a" in dask_worker.plugins[name].stops
+
+    while not any(client.run(started).values()):
+        assert not future.done(), future.result()
+        time.sleep(0.05)
+    client.run(stop_points, name, "a")
+    record = future.result()
+    assert record["status"] == "failed" and record["error"].startswith("run stopped at t = "), \
+        record
+    assert 0 <= float(record["error"].split("t = ")[1].split(" s")[0]) < long.duration_s
+    other = client.submit(run_point, TINY.points()[0], "other", plugin_name=name, log_dir=None,
+                          call="b", pure=False).result()
+    assert other["status"] == "ok", other
 
 
 @pytest.mark.parametrize("changes, message", [

@@ -333,7 +333,7 @@ def fmu_hash(fmu: Path) -> str:
 # -- one point --------------------------------------------------------------------------------
 
 def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
-                   keep_log: bool = False) -> dict:
+                   keep_log: bool = False, stop: threading.Event | None = None) -> dict:
     """Run one point on an open FMU and measure Wz from its log; the point's store record.
 
     The run is :func:`~railride.fmi.simulate.simulate` on ``runner`` into ``log`` and the analysis
@@ -352,12 +352,15 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
         Where the MCAP log goes.
     keep_log
         Keep the log after the analysis (also when the point fails).
+    stop
+        Set, it ends the run after the current step (the point fails, "run stopped"); without
+        it SIGINT and SIGTERM do in the main thread (:func:`~railride.fmi.simulate.simulate`).
     """
     started = time.monotonic()
     record = {"key": key, "point": asdict(point), "status": "failed", "error": None, "wz": [],
               "warnings": [], "log": None, "railride": __version__}
     try:
-        outcome = simulate(point.simulation(log), runner=runner,
+        outcome = simulate(point.simulation(log), runner=runner, stop=stop,
                            command=f"railride sweep (point {key})")
         if outcome.error is not None:
             record["error"] = f"FMU error: {outcome.error}"
@@ -400,7 +403,9 @@ class FmuWorkerPlugin(WorkerPlugin):
     which the FMU guards for 100 000 instantiations per process). Teardown frees the instance
     and deletes the folder; a worker that dies leaves it in its scratch space, which Dask purges.
     A lock serialises runs on a worker started with several threads: the FMU holds the GIL
-    while it steps, so threads would not run faster anyway.
+    while it steps, so threads would not run faster anyway. A sweep that is interrupted stops
+    its points in flight (:func:`stop_points`): each run polls a stop event of its sweep between
+    steps, so the worker is free at once instead of finishing a point nobody will read.
     """
 
     idempotent = True  # a cluster that already holds this FMU keeps its instances
@@ -422,6 +427,12 @@ class FmuWorkerPlugin(WorkerPlugin):
         self.runner = FmuRunner(fmu, output_names(), instance_name=f"railride-{worker.name}",
                                 unzip_dir=self.folder / "fmu")
         self.lock = threading.Lock()
+        #: sweep call -> the stop event of its points (set by stop_points)
+        self.stops: dict[str, threading.Event] = {}
+
+    def stop_event(self, call: str) -> threading.Event:
+        """The stop event of the points of sweep ``call`` on this worker."""
+        return self.stops.setdefault(call, threading.Event())
 
     def teardown(self, worker) -> None:
         runner = getattr(self, "runner", None)
@@ -432,12 +443,14 @@ class FmuWorkerPlugin(WorkerPlugin):
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def run_point(point: SweepPoint, key: str, plugin_name: str, log_dir: str | None) -> dict:
+def run_point(point: SweepPoint, key: str, plugin_name: str, log_dir: str | None,
+              call: str = "") -> dict:
     """Dask task: one point on the calling worker's FMU; its store record (never raises).
 
     ``log_dir`` keeps the log there, DIR/logs of a DIR the workers share with the client (the
     record names it relative to DIR); ``None`` writes it to the worker's scratch folder and
-    deletes it after the analysis.
+    deletes it after the analysis. ``call`` names the sweep, whose :func:`stop_points` ends the
+    run after its current step.
     """
     worker = get_worker()
     plugin = worker.plugins.get(plugin_name)
@@ -447,11 +460,20 @@ def run_point(point: SweepPoint, key: str, plugin_name: str, log_dir: str | None
     keep = log_dir is not None
     log = Path(log_dir) / point.log_name(key) if keep else plugin.folder / f"{key}.mcap"
     with plugin.lock:
-        record = evaluate_point(point, key, plugin.runner, log, keep_log=keep)
+        record = evaluate_point(point, key, plugin.runner, log, keep_log=keep,
+                                stop=plugin.stop_event(call))
     if record["log"] is not None:
         record["log"] = f"{LOG_FOLDER}/{log.name}"  # relative to DIR, wherever DIR is mounted
     record["worker"] = worker.address
     return record
+
+
+def stop_points(plugin_name: str, call: str, dask_worker=None) -> None:
+    """Run on each worker (``client.run``): the points of sweep ``call`` stop after their
+    current step, and those not yet started fail at once."""
+    plugin = dask_worker.plugins.get(plugin_name)
+    if plugin is not None and hasattr(plugin, "stop_event"):
+        plugin.stop_event(call).set()
 
 
 def register_fmu(client: Client, fmu: Path) -> str:
@@ -772,15 +794,15 @@ def _run_points(client: Client, fmu: Path, todo: Sequence[tuple[SweepPoint, str]
     stopped the runs, how ("interrupted by SIGTERM"); the runs in flight are then cancelled.
     """
     failures, stored, futures = [], 0, []
+    # task names unique to this call: a cluster must not hand back a result it still holds
+    # from another sweep of the same point, whose log went elsewhere
+    call = uuid.uuid4().hex[:8]
     with _progress(progress, len(todo)) as advance:
         try:
             plugin_name = register_fmu(client, fmu)
-            # task names unique to this call: a cluster must not hand back a result it still
-            # holds from another sweep of the same point, whose log went elsewhere
-            call = uuid.uuid4().hex[:8]
             futures = client.map(run_point, [p for p, _ in todo], [k for _, k in todo],
                                  plugin_name=plugin_name,
-                                 log_dir=None if log_dir is None else str(log_dir),
+                                 log_dir=None if log_dir is None else str(log_dir), call=call,
                                  key=[f"railride-sweep-{k}-{call}" for _, k in todo])
             by_key = {f.key: (p, k) for f, (p, k) in zip(futures, todo)}
             for future in as_completed(futures):
@@ -797,6 +819,8 @@ def _run_points(client: Client, fmu: Path, todo: Sequence[tuple[SweepPoint, str]
         except KeyboardInterrupt as exc:
             if futures:
                 client.cancel(futures)
+                # the points in flight end after their step (their temporary logs removed)
+                client.run(stop_points, plugin_name, call, on_error="ignore")
             return failures, stored, str(exc) or "interrupted by SIGINT"
     return failures, stored, None
 

@@ -53,20 +53,23 @@ def main() -> None:
 
         jobs = [
             ("simulate 160 km/h", ["simulate", "--fmu", fmu, "--out", out("a.mcap"),
-                                   "--duration-s", "3000", "--quiet"], lambda: out("a.mcap")),
+                                   "--duration-s", "3000", "--quiet"],
+             lambda: out("a.mcap").exists()),
             ("simulate 1 km/h", ["simulate", "--fmu", fmu, "--out", out("b.mcap"),
                                  "--duration-s", "3000", "--quiet", "--speed-kmh", "1"],
-             lambda: out("b.mcap")),
+             lambda: out("b.mcap").exists()),
             ("simulate 500 km/h", ["simulate", "--fmu", fmu, "--out", out("c.mcap"),
                                    "--duration-s", "3000", "--quiet", "--speed-kmh", "500"],
-             lambda: out("c.mcap")),
-            ("demo", ["demo"], lambda: w / "artifacts" / "demo" / "demo.mcap"),
+             lambda: out("c.mcap").exists()),
+            ("demo", ["demo"], lambda: (w / "artifacts" / "demo" / "demo.mcap").exists()),
             ("validate", ["validate", "--out", out("val"), "--fmu", fmu], None),
             ("paper", ["paper", "--out", out("paper")], None),
             ("reference", ["reference", "--speeds", "20:300:0.005", "--json"], None),
-            ("sweep", ["sweep", "--out", out("sweep"), "--speeds", "100,120", "--workers", "1",
-                       "--duration-s", "3000", "--fmu", fmu, "--quiet"],
-             lambda: out("sweep") / "points.jsonl"),
+            # signalled while its second point runs (the first one recorded)
+            ("sweep", ["sweep", "--out", out("sweep"), "--speeds", "100,120,140", "--workers",
+                       "1", "--duration-s", "300", "--fmu", fmu, "--quiet"],
+             lambda: (out("sweep") / "points.jsonl").exists()
+             and (out("sweep") / "points.jsonl").read_text().count("\n") >= 1),
             ("wz", ["wz", w / "long.mcap", "--json"], None),
             ("build-fmu", ["build-fmu", "--out", out("x.fmu")], None),
             ("convert", ["convert", w / "long.csv", "--out", out("c2.mcap"), "--quiet"], None),
@@ -87,7 +90,7 @@ def main() -> None:
                     while process.poll() is None and time.monotonic() - started < 60:
                         if ready is None and time.monotonic() - started > 1.5:
                             break
-                        if ready is not None and ready().exists():
+                        if ready is not None and ready():
                             time.sleep(0.3)
                             break
                         time.sleep(0.02)
