@@ -472,7 +472,7 @@ def stop_points(plugin_name: str, call: str, dask_worker=None) -> None:
     """Run on each worker (``client.run``): the points of sweep ``call`` stop after their
     current step, and those not yet started fail at once."""
     plugin = dask_worker.plugins.get(plugin_name)
-    if plugin is not None and hasattr(plugin, "stop_event"):
+    if plugin is not None:
         plugin.stop_event(call).set()
 
 
