@@ -89,7 +89,7 @@ def case(host, fmu, logging, *commands):
     debug = [line for line in lines if line.startswith("[0 ")]
     assert bool(debug) == logging  # the debug line says which Python the FMU found
     if logging:
-        assert "Python 3." in debug[0] and "started by the FMU" in debug[0]
+        assert "Python 3." in debug[0] and "runtime process" in debug[0]
     return statuses(proc.stdout), [line for line in lines if not line.startswith("[0 ")]
 
 

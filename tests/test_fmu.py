@@ -254,30 +254,50 @@ def test_different_seeds_give_different_tracks_through_the_fmu(built_fmu):
 FMI_ERROR = 3
 
 
-def test_an_exception_inside_the_fmu_is_an_error_with_its_message(built_fmu, tmp_path,
-                                                                  monkeypatch):
+def _fmu_with_a_failing_model(folder):
+    """The FMU built from a copy of the model whose step raises ZeroDivisionError from t = 0.1 s
+    on, every step taken by the model itself (no steps computed ahead); machine-bound, which is
+    quick to build and runs the model the same way."""
+    import shutil
+
+    import railride.fmi.build as build
+
+    source = folder / "railride_model"
+    shutil.copytree(build.SOURCE_DIR, source, ignore=shutil.ignore_patterns("__pycache__"))
+    simulation = source / "simulation.py"
+    simulation.write_text(simulation.read_text().replace("AHEAD_STEPS = 1024", "AHEAD_STEPS = 0")
+                          + """
+
+_step = VehicleSimulator.step
+
+
+def _failing(self, current_time, step_size):
+    if current_time >= 0.1:
+        raise ZeroDivisionError("the model divided by zero")
+    return _step(self, current_time, step_size)
+
+
+VehicleSimulator.step = _failing
+""")
+    original = build.SOURCE_DIR
+    build.SOURCE_DIR = source
+    try:
+        return build.build_fmu(folder / "Failing.fmu", native=True, runtime="machine")
+    finally:
+        build.SOURCE_DIR = original
+
+
+def test_an_exception_inside_the_fmu_is_an_error_with_its_message(tmp_path):
     """Whatever the model raises inside fmi2DoStep reaches the importer as fmi2Error with the
     exception's message; the harness finishes the log with it and the instance, reset, runs
-    again. (The FMU runs in this process: its model package is importable by its hashed name.)"""
-    import sys
-
-    from railride.fmi.build import embedded_hash
-    from railride.fmi.runner import FmuRunner, OutputRecorder
+    again."""
+    from railride.fmi.runner import FmuRunner
     from railride.fmi.simulate import SimulationConfig, simulate
     from railride.log.reader import read_log
     from railride.log.writer import output_names
 
-    with FmuRunner(built_fmu, output_names()) as runner:
-        runner.run(2, 0.002, OutputRecorder(2, len(output_names())))  # loads the model package
-        module = sys.modules[f"railride_model_{embedded_hash(built_fmu)}.simulation"]
-        step = module.VehicleSimulator.step
-
-        def failing(self, current_time, step_size):
-            if current_time >= 0.1:
-                raise ZeroDivisionError("the model divided by zero")
-            return step(self, current_time, step_size)
-
-        monkeypatch.setattr(module.VehicleSimulator, "step", failing)
+    fmu = _fmu_with_a_failing_model(tmp_path)
+    with FmuRunner(fmu, output_names()) as runner:
         outcome = simulate(SimulationConfig(out=tmp_path / "failed.mcap", duration_s=1.0),
                            runner=runner)
         assert outcome.exit_code == 1 and outcome.error.status == FMI_ERROR
@@ -288,8 +308,7 @@ def test_an_exception_inside_the_fmu_is_an_error_with_its_message(built_fmu, tmp
         assert log.metadata["railride.stop"]["time_s"] == "0.1"
         assert "the model divided by zero" in log.metadata["railride.stop"]["reason"]
         assert len(log["/carbody/acceleration"].log_time_ns) == 51
-        monkeypatch.undo()
-        assert simulate(SimulationConfig(out=tmp_path / "again.mcap", duration_s=0.2),
+        assert simulate(SimulationConfig(out=tmp_path / "again.mcap", duration_s=0.05),
                         runner=runner).exit_code == 0
 
 

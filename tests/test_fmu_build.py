@@ -27,8 +27,8 @@ def test_the_same_sources_build_the_same_bytes(built_fmu, tmp_path):
         config = z.read("resources/bridge.txt").decode()
         assert {i.date_time for i in z.infolist()} == {(1980, 1, 1, 0, 0, 0)}
     assert names == sorted(names)
-    assert {"binaries/linux64/RailVehicle.so", "binaries/linux64/RailVehicle_python.so",
-            f"resources/railride_bridge_{bridge.bridge_hash()}/backend.c"} <= set(names)
+    assert {"binaries/linux64/RailVehicle.so", "binaries/linux64/RailVehicle_runtime",
+            f"resources/railride_bridge_{bridge.bridge_hash()}/server.py"} <= set(names)
     md = read_model_description(str(again))
     assert f"guid {md.guid}\n" in config
     assert md.generationDateAndTime is None

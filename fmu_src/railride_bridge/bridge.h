@@ -1,75 +1,94 @@
-/* The interface between the FMU's two binaries: loader.c (no Python) and backend.c.
- *
- * The protocol between backend.c and the Python side is documented in __init__.py of this
- * package; this header only joins the two C halves.
+/* What the FMU's two executables share: loader.c (the library a host loads) and runtime.c (the
+ * process that runs the model). The Python end of the protocol is server.py; __init__.py of
+ * this package documents the whole design.
  */
 #ifndef RAILRIDE_BRIDGE_H
 #define RAILRIDE_BRIDGE_H
 
-#include <stddef.h>
+#include <stdint.h>
 
-#include "fmi2Functions.h"
-
-#define BRIDGE_ABI 1
+/* Bumped whenever a message, an operation or the shared-memory layout changes. */
+#define BRIDGE_PROTOCOL 2
 #define BRIDGE_MAX_PATHS 64
 
-/* resources/bridge.txt, one "key value" a line, as written by the build */
-typedef struct {
-    char *python_library; /* libpython to dlopen in a host without Python ("" if none) */
-    char *python_version; /* major.minor the backend was compiled for, e.g. "3.11" */
-    char *python_home;    /* sys.base_prefix of the building Python */
-    char *python_path[BRIDGE_MAX_PATHS]; /* site directories of the building environment */
-    int n_python_path;
-    char *bridge_module;  /* the Python half of the bridge */
-    char *slave_module;   /* the pythonfmu slave script */
-    char *slave_class;
-    char *guid;           /* the modelDescription's GUID */
-} bridge_config;
+/* File descriptors of the runtime process: the socket to the host and the shared memory. */
+#define BRIDGE_SOCKET_FD 3
+#define BRIDGE_MEMORY_FD 4
 
-typedef struct {
-    int abi;
-    /* once per process, before the first instantiate: start Python unless it runs already;
-       0 on success, otherwise a message in error */
-    int (*setup)(const bridge_config *config, char *error, size_t size);
-    /* fmi2Instantiate after the loader checked the type and GUID; resources is a path */
-    fmi2Component (*instantiate)(const bridge_config *config, fmi2String instance_name,
-                                 const char *resources, const fmi2CallbackFunctions *callbacks,
-                                 fmi2Boolean visible, fmi2Boolean logging_on);
-    fmi2SetDebugLoggingTYPE *setDebugLogging;
-    fmi2FreeInstanceTYPE *freeInstance;
-    fmi2SetupExperimentTYPE *setupExperiment;
-    fmi2EnterInitializationModeTYPE *enterInitializationMode;
-    fmi2ExitInitializationModeTYPE *exitInitializationMode;
-    fmi2TerminateTYPE *terminate;
-    fmi2ResetTYPE *reset;
-    fmi2GetRealTYPE *getReal;
-    fmi2GetIntegerTYPE *getInteger;
-    fmi2GetBooleanTYPE *getBoolean;
-    fmi2GetStringTYPE *getString;
-    fmi2SetRealTYPE *setReal;
-    fmi2SetIntegerTYPE *setInteger;
-    fmi2SetBooleanTYPE *setBoolean;
-    fmi2SetStringTYPE *setString;
-    fmi2GetFMUstateTYPE *getFMUstate;
-    fmi2SetFMUstateTYPE *setFMUstate;
-    fmi2FreeFMUstateTYPE *freeFMUstate;
-    fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
-    fmi2SerializeFMUstateTYPE *serializeFMUstate;
-    fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
-    fmi2GetDirectionalDerivativeTYPE *getDirectionalDerivative;
-    fmi2SetRealInputDerivativesTYPE *setRealInputDerivatives;
-    fmi2GetRealOutputDerivativesTYPE *getRealOutputDerivatives;
-    fmi2DoStepTYPE *doStep;
-    fmi2CancelStepTYPE *cancelStep;
-    fmi2GetStatusTYPE *getStatus;
-    fmi2GetRealStatusTYPE *getRealStatus;
-    fmi2GetIntegerStatusTYPE *getIntegerStatus;
-    fmi2GetBooleanStatusTYPE *getBooleanStatus;
-    fmi2GetStringStatusTYPE *getStringStatus;
-} bridge_api;
+/* Operations, one per FMI call that reaches the model (request: op, then its payload). */
+enum bridge_op {
+    OP_INSTANTIATE = 1,
+    OP_SET_DEBUG_LOGGING,
+    OP_SETUP_EXPERIMENT,
+    OP_ENTER_INITIALIZATION_MODE,
+    OP_EXIT_INITIALIZATION_MODE,
+    OP_TERMINATE,
+    OP_RESET,
+    OP_DO_STEP,
+    OP_GET_REAL,
+    OP_GET_INTEGER,
+    OP_GET_BOOLEAN,
+    OP_GET_STRING,
+    OP_SET_REAL,
+    OP_SET_INTEGER,
+    OP_SET_BOOLEAN,
+    OP_SET_STRING,
+    OP_GET_STATE,
+    OP_SET_STATE,
+    OP_FREE_STATE,
+    OP_REAL_STATUS,
+    OP_BOOLEAN_STATUS,
+};
 
-/* exported by backend.c */
-typedef const bridge_api *bridge_api_TYPE(void);
-#define BRIDGE_API_SYMBOL "railride_bridge_api"
+/* The bridge's FMI state, as a reply reports it. */
+enum bridge_state {
+    STATE_INSTANTIATED = 0,
+    STATE_INITIALISING,
+    STATE_STEPPING,
+    STATE_TERMINATED,
+    STATE_FAILED,
+};
+
+/* Every message is a little-endian uint32 length followed by that many bytes.
+ *
+ * request: uint32 op, uint32 steps served by the host since the last request, float64 the
+ *          time they reached [s], uint32 number of input values set since then, each (uint32
+ *          value reference, float64 value), then the operation's payload;
+ * reply:   int32 status, uint32 bridge state, float64 the bridge's time [s], uint32 number of
+ *          log messages, each (int32 status, string category, string message), then the
+ *          operation's payload.
+ * A string is a uint32 length and UTF-8 bytes.
+ */
+#define REQUEST_HEAD 20
+#define REPLY_HEAD 20
+
+/* The start of the shared memory, written by the runtime at OP_INSTANTIATE. */
+typedef struct {
+    uint32_t protocol;
+    uint32_t n_reals;       /* reals: float64[n_reals] at reals_offset, indexed by value reference */
+    uint32_t reals_offset;
+    uint32_t valid_offset;  /* valid: uint8[n_reals]; 1 where reals[vr] is fmi2GetReal's answer */
+    uint32_t n_outputs;     /* the Real outputs of the steps computed ahead */
+    uint32_t capacity;      /* most steps computed ahead */
+    uint32_t outputs_vr_offset; /* uint32[n_outputs]: their value references */
+    uint32_t ends_offset;   /* float64[capacity]: end time of each step computed ahead [s] */
+    uint32_t rows_offset;   /* float64[capacity][n_outputs]: the outputs after each of them */
+    uint32_t n_inputs;      /* the Real inputs, which the host may take in step mode itself */
+    uint32_t inputs_vr_offset; /* uint32[n_inputs]: their value references */
+    uint32_t size;          /* of the whole shared memory [bytes] */
+} bridge_layout;
+
+/* The steps computed ahead, after bridge_layout; rewritten by the runtime after each reply. */
+typedef struct {
+    uint64_t generation;    /* changes with every new block */
+    uint32_t count;         /* steps in the block */
+    uint32_t served;        /* taken by the runtime itself */
+    double step_size;       /* [s] */
+    double tolerance;       /* of a step's end time [s] */
+    uint32_t finite;        /* every output of the block is finite */
+    uint32_t reserved;
+} bridge_ahead;
+
+#define BRIDGE_AHEAD_OFFSET 64 /* after bridge_layout */
 
 #endif

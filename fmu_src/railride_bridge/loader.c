@@ -1,50 +1,118 @@
 /* The FMU's binary: FMI 2.0 co-simulation functions with no Python in them.
  *
- * Any host can load this library (it needs only libc and libdl). The first fmi2Instantiate
- * reads resources/bridge.txt, makes Python available (the host's running interpreter, or the
- * build's libpython loaded with RTLD_GLOBAL) and loads <model>_python.so from the same folder,
- * to which every FMI call is then forwarded. See __init__.py of this package for the whole
- * design; bridge.h for the interface between the two libraries.
+ * Any host can load this library: it needs only the C library. Each fmi2Instantiate starts the
+ * FMU's runtime, <model>_runtime beside this library, as a child process with a socket and a
+ * shared memory; the runtime starts the Python that resources/bridge.txt names (the FMU's own,
+ * or the building machine's) and runs the model there, so that no Python of the host process
+ * is ever touched. Every FMI call that needs the model is one request and one reply on the
+ * socket; fmi2GetReal of the mirrored values and the steps the model has computed ahead are
+ * served from the shared memory without one. See __init__.py of this package for the design
+ * and bridge.h for the protocol.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <errno.h>
-#include <pthread.h>
+#include <fcntl.h>
+#include <math.h>
+#include <signal.h>
+#include <spawn.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/syscall.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
 
 #include "bridge.h"
+#include "fmi2Functions.h"
+
+/* the oldest symbol versions: the library loads wherever the C library is from 2.17 on */
+__asm__(".symver dladdr,dladdr@GLIBC_2.2.5");
 
 /* tells a process that a mapped FMU binary is this bridge, not pythonfmu's (railride.fmi) */
 FMI2_Export const char railride_fmi_bridge[] = "railride FMI bridge";
 
-static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
-static const bridge_api *api;
-static bridge_config config;
-static char load_error[8192];
+extern char **environ;
 
-static void say(const fmi2CallbackFunctions *cb, fmi2String name, fmi2Status status,
-                const char *format, ...) {
-    char text[8192], escaped[2 * sizeof text];
-    va_list args;
-    va_start(args, format);
-    vsnprintf(text, sizeof text, format, args);
-    va_end(args);
-    /* the logger's message is a printf format */
-    size_t j = 0;
-    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+typedef struct {
+    char *runtime;        /* "bundled" (the FMU's own Python) or "machine" */
+    char *python_library; /* libpython to load; relative paths are in resources/ */
+    char *python_home;
+    char *python_path[BRIDGE_MAX_PATHS];
+    int n_python_path;
+    char *library_path;   /* LD_LIBRARY_PATH of the runtime ("" for none) */
+    char *bridge_module;  /* the Python half of the bridge */
+    char *slave_module;   /* the pythonfmu slave script */
+    char *slave_class;
+    char *guid;           /* the modelDescription's GUID */
+} bridge_config;
+
+typedef struct {
+    char *name;
+    fmi2CallbackFunctions cb;
+    pid_t pid;
+    int fd;               /* the socket to the runtime; -1 once it has ended */
+    int fatal;
+    unsigned char *memory;
+    size_t memory_size;
+    bridge_layout layout;
+    double *reals;
+    unsigned char *valid;
+    bridge_ahead *ahead;
+    uint32_t *output_vrs;
+    double *ends, *rows;
+    unsigned char *is_input; /* by value reference: a Real input */
+    double *last_input;      /* the value last set in step mode, while known[vr] */
+    unsigned char *known;
+    uint32_t *set_vrs;       /* input values set since the last request */
+    double *set_values;
+    uint32_t n_set;
+    int state;            /* the bridge's state after the last reply */
+    double time;          /* its time, advanced by the steps served here [s] */
+    uint32_t served;      /* steps served here since the last request */
+    int inputs_set;       /* a set since the model last stepped: serve nothing ahead */
+    unsigned char *buf;   /* the message being built or read */
+    size_t len, cap, at;
+    char **strings;       /* what fmi2GetString returned last */
+    size_t n_strings;
+} Instance;
+
+/* -- messages to the host -------------------------------------------------------------------- */
+
+static void log_text(const fmi2CallbackFunctions *cb, fmi2String name, fmi2Status status,
+                     const char *category, const char *text) {
+    size_t n = strlen(text), j = 0;
+    char *escaped = malloc(2 * n + 1); /* the logger's message is a printf format */
+    if (!escaped) return;
+    for (size_t i = 0; i < n; i++) {
         if (text[i] == '%') escaped[j++] = '%';
         escaped[j++] = text[i];
     }
     escaped[j] = '\0';
     if (cb && cb->logger)
-        cb->logger(cb->componentEnvironment, name ? name : "", status,
-                   status == fmi2Fatal ? "logStatusFatal" : "logStatusError", escaped);
+        cb->logger(cb->componentEnvironment, name ? name : "", status, category, escaped);
     else
         fprintf(stderr, "%s: %s\n", name ? name : "FMU", text);
+    free(escaped);
 }
+
+static void say(const fmi2CallbackFunctions *cb, fmi2String name, fmi2Status status,
+                const char *format, ...) {
+    char text[8192];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(text, sizeof text, format, args);
+    va_end(args);
+    log_text(cb, name, status, status == fmi2Fatal ? "logStatusFatal" : "logStatusError", text);
+}
+
+/* -- resources and configuration --------------------------------------------------------- */
 
 /* file:///a%20b, file:/a, file://localhost/a or a plain absolute path -> /a b */
 static char *uri_to_path(const char *uri) {
@@ -83,7 +151,7 @@ static int own_path(char *out, size_t size) {
     return 0;
 }
 
-static char *dup_value(const char *line) {
+static char *dup_line(const char *line) {
     size_t n = strcspn(line, "\r\n");
     char *s = malloc(n + 1);
     if (s) {
@@ -93,95 +161,410 @@ static char *dup_value(const char *line) {
     return s;
 }
 
-static int read_config(const char *resources, char *error, size_t size) {
+/* a path of bridge.txt: relative ones are in the resources folder */
+static char *resolve(const char *resources, char *value) {
+    if (!value || !value[0] || value[0] == '/') return value;
+    char *path = malloc(strlen(resources) + strlen(value) + 2);
+    if (path) sprintf(path, "%s/%s", resources, value);
+    free(value);
+    return path;
+}
+
+static void free_config(bridge_config *c) {
+    free(c->runtime), free(c->python_library), free(c->python_home), free(c->library_path);
+    free(c->bridge_module), free(c->slave_module), free(c->slave_class), free(c->guid);
+    for (int i = 0; i < c->n_python_path; i++) free(c->python_path[i]);
+    memset(c, 0, sizeof *c);
+}
+
+static int read_config(const char *resources, bridge_config *c, char *error, size_t size) {
     char path[4096], line[8192];
     snprintf(path, sizeof path, "%s/bridge.txt", resources);
     FILE *f = fopen(path, "r");
     if (!f) {
-        snprintf(error, size, "cannot read %s: %s", path, strerror(errno));
+        snprintf(error, size, "cannot read %s: %s (a damaged FMU: extract it again)", path,
+                 strerror(errno));
         return -1;
     }
+    memset(c, 0, sizeof *c);
     while (fgets(line, sizeof line, f)) {
         char *value = strchr(line, ' ');
         if (line[0] == '#' || !value) continue;
         *value++ = '\0';
         char **slot = NULL;
-        if (!strcmp(line, "python_library")) slot = &config.python_library;
-        else if (!strcmp(line, "python_version")) slot = &config.python_version;
-        else if (!strcmp(line, "python_home")) slot = &config.python_home;
-        else if (!strcmp(line, "bridge_module")) slot = &config.bridge_module;
-        else if (!strcmp(line, "slave_module")) slot = &config.slave_module;
-        else if (!strcmp(line, "slave_class")) slot = &config.slave_class;
-        else if (!strcmp(line, "guid")) slot = &config.guid;
-        else if (!strcmp(line, "python_path") && config.n_python_path < BRIDGE_MAX_PATHS)
-            slot = &config.python_path[config.n_python_path++];
+        if (!strcmp(line, "runtime")) slot = &c->runtime;
+        else if (!strcmp(line, "python_library")) slot = &c->python_library;
+        else if (!strcmp(line, "python_home")) slot = &c->python_home;
+        else if (!strcmp(line, "library_path")) slot = &c->library_path;
+        else if (!strcmp(line, "bridge_module")) slot = &c->bridge_module;
+        else if (!strcmp(line, "slave_module")) slot = &c->slave_module;
+        else if (!strcmp(line, "slave_class")) slot = &c->slave_class;
+        else if (!strcmp(line, "guid")) slot = &c->guid;
+        else if (!strcmp(line, "python_path") && c->n_python_path < BRIDGE_MAX_PATHS)
+            slot = &c->python_path[c->n_python_path++];
         if (slot) {
             free(*slot);
-            *slot = dup_value(value);
+            *slot = dup_line(value);
         }
     }
     fclose(f);
-    if (!config.python_version || !config.python_home || !config.bridge_module ||
-        !config.slave_module || !config.slave_class || !config.guid) {
-        snprintf(error, size, "%s is incomplete; rebuild the FMU", path);
+    if (!c->runtime || !c->python_library || !c->python_home || !c->bridge_module ||
+        !c->slave_module || !c->slave_class || !c->guid) {
+        snprintf(error, size, "%s is incomplete (a damaged FMU: extract it again)", path);
+        free_config(c);
         return -1;
     }
-    if (!config.python_library) config.python_library = dup_value("");
+    c->python_library = resolve(resources, c->python_library);
+    c->python_home = resolve(resources, c->python_home);
+    c->library_path = resolve(resources, c->library_path ? c->library_path : strdup(""));
+    for (int i = 0; i < c->n_python_path; i++)
+        c->python_path[i] = resolve(resources, c->python_path[i]);
     return 0;
 }
 
-/* "3.11" against Py_GetVersion()'s "3.11.7 (main, ...)" */
-static int same_version(const char *running, const char *wanted) {
-    size_t n = strlen(wanted);
-    return strncmp(running, wanted, n) == 0 && (running[n] == '.' || running[n] == ' ');
+/* -- messages on the socket -------------------------------------------------------------- */
+
+static int reserve(Instance *in, size_t more) {
+    if (in->len + more <= in->cap) return 0;
+    size_t cap = in->cap ? in->cap : 4096;
+    while (cap < in->len + more) cap *= 2;
+    unsigned char *buf = realloc(in->buf, cap);
+    if (!buf) return -1;
+    in->buf = buf;
+    in->cap = cap;
+    return 0;
 }
 
-/* Makes Python and the backend available; 0 on success, otherwise load_error says why. */
-static int load(const char *resources) {
-    char *error = load_error;
-    size_t size = sizeof load_error;
-    if (read_config(resources, error, size)) return -1;
-    const char *(*version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
-    if (version) {
-        if (!same_version(version(), config.python_version)) {
-            snprintf(error, size, "this process runs Python %.20s; the FMU was built for "
-                     "Python %s (rebuild it with that Python's railride build-fmu)",
-                     version(), config.python_version);
-            return -1;
+static void put(Instance *in, const void *data, size_t n) {
+    if (reserve(in, n) == 0) {
+        memcpy(in->buf + in->len, data, n);
+        in->len += n;
+    }
+}
+
+static void put_u32(Instance *in, uint32_t v) { put(in, &v, 4); }
+static void put_i32(Instance *in, int32_t v) { put(in, &v, 4); }
+static void put_f64(Instance *in, double v) { put(in, &v, 8); }
+static void put_str(Instance *in, const char *s) {
+    uint32_t n = (uint32_t)strlen(s ? s : "");
+    put_u32(in, n);
+    put(in, s ? s : "", n);
+}
+
+/* start a request: length (filled in by call), op, the steps served here and their time, the
+   inputs set here */
+static void begin(Instance *in, enum bridge_op op) {
+    in->len = 0;
+    put_u32(in, 0);
+    put_u32(in, op);
+    put_u32(in, in->served);
+    put_f64(in, in->time);
+    put_u32(in, in->n_set);
+    for (uint32_t i = 0; i < in->n_set; i++) {
+        put_u32(in, in->set_vrs[i]);
+        put_f64(in, in->set_values[i]);
+    }
+    in->n_set = 0;
+}
+
+static const void *take(Instance *in, size_t n) {
+    if (in->at + n > in->len) return NULL;
+    const void *p = in->buf + in->at;
+    in->at += n;
+    return p;
+}
+
+static uint32_t take_u32(Instance *in) {
+    const void *p = take(in, 4);
+    uint32_t v = 0;
+    if (p) memcpy(&v, p, 4);
+    return v;
+}
+
+static double take_f64(Instance *in) {
+    const void *p = take(in, 8);
+    double v = NAN;
+    if (p) memcpy(&v, p, 8);
+    return v;
+}
+
+/* a string of the reply, as a new NUL-terminated copy */
+static char *take_str(Instance *in) {
+    uint32_t n = take_u32(in);
+    const char *p = take(in, n);
+    if (!p) return NULL;
+    char *s = malloc(n + 1);
+    if (s) {
+        memcpy(s, p, n);
+        s[n] = '\0';
+    }
+    return s;
+}
+
+static int write_all(int fd, const unsigned char *p, size_t n) {
+    while (n) {
+        ssize_t k = send(fd, p, n, MSG_NOSIGNAL);
+        if (k < 0 && errno == EINTR) continue;
+        if (k <= 0) return -1;
+        p += k;
+        n -= (size_t)k;
+    }
+    return 0;
+}
+
+static int read_all(int fd, unsigned char *p, size_t n) {
+    while (n) {
+        ssize_t k = recv(fd, p, n, 0);
+        if (k < 0 && errno == EINTR) continue;
+        if (k <= 0) return -1;
+        p += k;
+        n -= (size_t)k;
+    }
+    return 0;
+}
+
+/* how the runtime ended, for the message; reaps it */
+static void describe_end(Instance *in, char *text, size_t size) {
+    int status = 0;
+    pid_t got = 0;
+    for (int i = 0; i < 200 && (got = waitpid(in->pid, &status, WNOHANG)) == 0; i++) {
+        struct timespec pause = {0, 10000000};
+        nanosleep(&pause, NULL);
+    }
+    if (got == in->pid && WIFSIGNALED(status))
+        snprintf(text, size, "killed by signal %d (%s)", WTERMSIG(status),
+                 strsignal(WTERMSIG(status)));
+    else if (got == in->pid && WIFEXITED(status))
+        snprintf(text, size, "exit status %d", WEXITSTATUS(status));
+    else
+        snprintf(text, size, "no reply");
+    if (got == in->pid) in->pid = 0;
+}
+
+static void runtime_ended(Instance *in, const char *function) {
+    char how[128];
+    if (in->fd >= 0) close(in->fd);
+    in->fd = -1;
+    describe_end(in, how, sizeof how);
+    in->fatal = 1;
+    say(&in->cb, in->name, fmi2Fatal, "%s: the FMU's runtime process ended (%s); the instance "
+        "is lost, only fmi2FreeInstance is possible", function, how);
+}
+
+/* send the request built since begin(), read the reply into buf; the reply's status, or
+   fmi2Fatal if the runtime is gone. Log messages go to the host; in->at is at the payload. */
+static fmi2Status call(Instance *in, const char *function) {
+    if (in->fatal) return fmi2Fatal;
+    uint32_t length = (uint32_t)(in->len - 4);
+    memcpy(in->buf, &length, 4);
+    unsigned char head[4];
+    if (write_all(in->fd, in->buf, in->len) || read_all(in->fd, head, 4)) {
+        runtime_ended(in, function);
+        return fmi2Fatal;
+    }
+    memcpy(&length, head, 4);
+    in->len = 0;
+    if (reserve(in, length) || read_all(in->fd, in->buf, length)) {
+        runtime_ended(in, function);
+        return fmi2Fatal;
+    }
+    in->len = length;
+    in->at = 0;
+    in->served = 0;
+    int32_t status = (int32_t)take_u32(in);
+    in->state = (int)take_u32(in);
+    in->time = take_f64(in);
+    uint32_t n = take_u32(in);
+    for (uint32_t i = 0; i < n; i++) {
+        int32_t s = (int32_t)take_u32(in);
+        char *category = take_str(in), *message = take_str(in);
+        if (category && message && s >= fmi2OK && s <= fmi2Pending)
+            log_text(&in->cb, in->name, (fmi2Status)s, category, message);
+        free(category);
+        free(message);
+    }
+    if (status < fmi2OK || status > fmi2Pending) status = fmi2Fatal;
+    if (status == fmi2Fatal) in->fatal = 1;
+    return (fmi2Status)status;
+}
+
+/* -- the shared memory --------------------------------------------------------------------- */
+
+static int map_memory(Instance *in, int memfd) {
+    bridge_layout layout;
+    if (pread(memfd, &layout, sizeof layout, 0) != (ssize_t)sizeof layout ||
+        layout.protocol != BRIDGE_PROTOCOL)
+        return -1;
+    void *memory = mmap(NULL, layout.size, PROT_READ | PROT_WRITE, MAP_SHARED, memfd, 0);
+    if (memory == MAP_FAILED) return -1;
+    in->memory = memory;
+    in->memory_size = layout.size;
+    in->layout = layout;
+    in->reals = (double *)(in->memory + layout.reals_offset);
+    in->valid = in->memory + layout.valid_offset;
+    in->ahead = (bridge_ahead *)(in->memory + BRIDGE_AHEAD_OFFSET);
+    in->output_vrs = (uint32_t *)(in->memory + layout.outputs_vr_offset);
+    in->ends = (double *)(in->memory + layout.ends_offset);
+    in->rows = (double *)(in->memory + layout.rows_offset);
+    size_t n = layout.n_reals ? layout.n_reals : 1;
+    in->is_input = calloc(n, 1);
+    in->known = calloc(n, 1);
+    in->last_input = calloc(n, sizeof(double));
+    in->set_vrs = calloc(n, sizeof(uint32_t));
+    in->set_values = calloc(n, sizeof(double));
+    if (!in->is_input || !in->known || !in->last_input || !in->set_vrs || !in->set_values)
+        return -1;
+    const uint32_t *inputs = (const uint32_t *)(in->memory + layout.inputs_vr_offset);
+    for (uint32_t i = 0; i < layout.n_inputs; i++)
+        if (inputs[i] < layout.n_reals) in->is_input[inputs[i]] = 1;
+    return 0;
+}
+
+/* fmi2SetReal of inputs in step mode, which the bridge cannot refuse: kept here and sent with
+   the next request; a value equal to the one last set changes nothing. 1 if taken. */
+static int take_inputs(Instance *in, const fmi2ValueReference vr[], size_t n,
+                       const fmi2Real value[]) {
+    if (!in->is_input || in->state != STATE_STEPPING) return 0;
+    for (size_t i = 0; i < n; i++)
+        if (vr[i] >= in->layout.n_reals || !in->is_input[vr[i]]) return 0;
+    for (size_t i = 0; i < n; i++) {
+        uint32_t r = vr[i];
+        if (in->known[r] && memcmp(&in->last_input[r], &value[i], sizeof(double)) == 0) continue;
+        uint32_t k = 0; /* a value set twice before a request: the last one */
+        while (k < in->n_set && in->set_vrs[k] != r) k++;
+        if (k == in->n_set) in->n_set++;
+        in->set_vrs[k] = r;
+        in->set_values[k] = value[i];
+        in->last_input[r] = value[i];
+        in->known[r] = 1;
+        in->inputs_set = 1;
+    }
+    return 1;
+}
+
+/* the inputs may have changed behind the host's back (a restored state, a reset) */
+static void forget_inputs(Instance *in) {
+    if (in->known) memset(in->known, 0, in->layout.n_reals ? in->layout.n_reals : 1);
+}
+
+/* fabs is a compiler built-in: the library needs no libm */
+#define fabs __builtin_fabs
+
+/* the next step, if the model computed it ahead: the bridge's and the simulator's checks of
+   do_step, then one row of outputs; 1 if served */
+static int serve_ahead(Instance *in, double t, double h) {
+    const bridge_ahead *a = in->ahead;
+    if (!a || in->inputs_set || in->state != STATE_STEPPING || !a->finite) return 0;
+    double now = in->time, scale = fabs(now) > h ? fabs(now) : h;
+    if (!(h > 0.0 && h < INFINITY) || !(t == now || fabs(t - now) <= 1e-9 * scale))
+        return 0;
+    uint32_t i = a->served + in->served;
+    if (h != a->step_size || i >= a->count || i >= in->layout.capacity ||
+        !(fabs(in->ends[i] - (t + h)) <= a->tolerance))
+        return 0;
+    const double *row = in->rows + (size_t)i * in->layout.n_outputs;
+    for (uint32_t j = 0; j < in->layout.n_outputs; j++) in->reals[in->output_vrs[j]] = row[j];
+    in->served++;
+    in->time = t + h;
+    return 1;
+}
+
+/* -- the runtime process ------------------------------------------------------------------- */
+
+static int memfd(const char *name) {
+#ifdef SYS_memfd_create
+    return (int)syscall(SYS_memfd_create, name, 1u /* MFD_CLOEXEC */);
+#else
+    (void)name;
+    errno = ENOSYS;
+    return -1;
+#endif
+}
+
+/* argv and environment of the runtime, then posix_spawn; 0 or errno */
+static int spawn_runtime(Instance *in, const char *runtime, const bridge_config *c,
+                         const char *resources, int socket_fd, int memory_fd) {
+    const char *argv[8 + 2 * BRIDGE_MAX_PATHS];
+    int a = 0;
+    argv[a++] = runtime;
+    argv[a++] = c->python_library;
+    argv[a++] = c->python_home;
+    argv[a++] = c->bridge_module;
+    argv[a++] = resources; /* the bridge, the slave and the model are there */
+    for (int i = 0; i < c->n_python_path; i++) argv[a++] = c->python_path[i];
+    argv[a] = NULL;
+    /* nothing of the host's environment but the BLAS kernel's choice (some processors need
+       it), a library path for the FMU's own libraries, and one BLAS thread */
+    static const char *passed[] = {"OPENBLAS_CORETYPE=", "OPENBLAS_L2_SIZE="};
+    char *envp[8], *library_path = NULL;
+    int e = 0;
+    for (char **v = environ; v && *v; v++)
+        for (size_t k = 0; k < sizeof passed / sizeof *passed; k++)
+            if (!strncmp(*v, passed[k], strlen(passed[k])) && e < 4) envp[e++] = *v;
+    if (c->library_path[0] && asprintf(&library_path, "LD_LIBRARY_PATH=%s", c->library_path) > 0)
+        envp[e++] = library_path;
+    envp[e++] = "OPENBLAS_NUM_THREADS=1";
+    envp[e] = NULL;
+
+    /* above the runtime's numbers, so that the first dup2 cannot overwrite the second */
+    int high_socket = fcntl(socket_fd, F_DUPFD_CLOEXEC, 16);
+    int high_memory = fcntl(memory_fd, F_DUPFD_CLOEXEC, 16);
+    if (high_socket < 0 || high_memory < 0) {
+        int error = errno;
+        if (high_socket >= 0) close(high_socket);
+        free(library_path);
+        return error;
+    }
+    posix_spawn_file_actions_t files;
+    posix_spawnattr_t attr;
+    posix_spawn_file_actions_init(&files);
+    posix_spawn_file_actions_adddup2(&files, high_socket, BRIDGE_SOCKET_FD);
+    posix_spawn_file_actions_adddup2(&files, high_memory, BRIDGE_MEMORY_FD);
+    posix_spawn_file_actions_addopen(&files, 0, "/dev/null", O_RDONLY, 0);
+    posix_spawnattr_init(&attr);
+    sigset_t none, all;
+    sigemptyset(&none);
+    sigfillset(&all);
+    posix_spawnattr_setsigmask(&attr, &none);
+    posix_spawnattr_setsigdefault(&attr, &all);
+    /* a group of its own: a Ctrl-C at the host's terminal is the host's to handle */
+    posix_spawnattr_setpgroup(&attr, 0);
+    posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF |
+                                        POSIX_SPAWN_SETPGROUP);
+    int error = posix_spawn(&in->pid, runtime, &files, &attr, (char *const *)argv, envp);
+    if (error == EACCES && chmod(runtime, 0755) == 0) /* a host that dropped the mode bits */
+        error = posix_spawn(&in->pid, runtime, &files, &attr, (char *const *)argv, envp);
+    posix_spawn_file_actions_destroy(&files);
+    posix_spawnattr_destroy(&attr);
+    close(high_socket);
+    close(high_memory);
+    free(library_path);
+    return error;
+}
+
+static void free_instance(Instance *in) {
+    if (!in) return;
+    if (in->fd >= 0) close(in->fd); /* the runtime reads the end of the socket and exits */
+    if (in->pid > 0) {
+        int status;
+        pid_t got = 0;
+        for (int i = 0; i < 300 && (got = waitpid(in->pid, &status, WNOHANG)) == 0; i++) {
+            struct timespec pause = {0, 10000000};
+            nanosleep(&pause, NULL);
         }
-    } else if (!config.python_library[0]) {
-        snprintf(error, size, "the FMU was built with a Python that has no shared library "
-                 "(libpython), so it runs only inside a Python process; rebuild it with a "
-                 "Python configured with --enable-shared");
-        return -1;
-    } else if (!dlopen(config.python_library, RTLD_NOW | RTLD_GLOBAL)) {
-        snprintf(error, size, "cannot load the Python library the FMU was built with: %s "
-                 "(rebuild the FMU with railride build-fmu on this machine)", dlerror());
-        return -1;
+        if (got == 0) {
+            kill(in->pid, SIGKILL);
+            waitpid(in->pid, &status, 0);
+        }
     }
-    char path[4096];
-    if (own_path(path, sizeof path)) {
-        snprintf(error, size, "cannot find the FMU's own binary (dladdr failed)");
-        return -1;
-    }
-    char *dot = strrchr(path, '.');
-    if (dot && dot > strrchr(path, '/')) *dot = '\0';
-    strncat(path, "_python.so", sizeof path - strlen(path) - 1);
-    void *backend = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!backend) {
-        snprintf(error, size, "cannot load the FMU's Python bridge: %s", dlerror());
-        return -1;
-    }
-    bridge_api_TYPE *get_api = (bridge_api_TYPE *)dlsym(backend, BRIDGE_API_SYMBOL);
-    const bridge_api *loaded = get_api ? get_api() : NULL;
-    if (!loaded || loaded->abi != BRIDGE_ABI) {
-        snprintf(error, size, "%s is not this FMU's Python bridge (ABI %d expected)", path,
-                 BRIDGE_ABI);
-        return -1;
-    }
-    if (loaded->setup(&config, error, size)) return -1;
-    api = loaded;
-    return 0;
+    if (in->memory) munmap(in->memory, in->memory_size);
+    free(in->is_input), free(in->known), free(in->last_input), free(in->set_vrs);
+    free(in->set_values);
+    for (size_t i = 0; i < in->n_strings; i++) free(in->strings[i]);
+    free(in->strings);
+    free(in->buf);
+    free(in->name);
+    free(in);
 }
 
 FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -197,29 +580,28 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
             "fmi2Instantiate: this FMU supports co-simulation only (fmuType = fmi2CoSimulation)");
         return NULL;
     }
+    char binary[4096];
+    if (own_path(binary, sizeof binary)) {
+        say(functions, instanceName, fmi2Error, "fmi2Instantiate: cannot find the FMU's own "
+            "binary (dladdr failed)");
+        return NULL;
+    }
     char *resources = uri_to_path(fmuResourceLocation);
     if (!resources) { /* a host that passes no usable URI: the resources next to binaries/ */
         char path[4096];
-        if (own_path(path, sizeof path) == 0) {
-            for (int up = 0; up < 3; up++) {
-                char *slash = strrchr(path, '/');
-                if (slash) *slash = '\0';
-            }
-            strncat(path, "/resources", sizeof path - strlen(path) - 1);
-            resources = strdup(path);
+        snprintf(path, sizeof path, "%s", binary);
+        for (int up = 0; up < 3; up++) {
+            char *slash = strrchr(path, '/');
+            if (slash) *slash = '\0';
         }
-        if (!resources) {
-            say(functions, instanceName, fmi2Error,
-                "fmi2Instantiate: fmuResourceLocation %s is not a file URI",
-                fmuResourceLocation ? fmuResourceLocation : "(null)");
-            return NULL;
-        }
+        strncat(path, "/resources", sizeof path - strlen(path) - 1);
+        resources = strdup(path);
     }
-    pthread_mutex_lock(&load_lock);
-    int failed = api == NULL && (load_error[0] || load(resources));
-    pthread_mutex_unlock(&load_lock);
-    if (failed) {
-        say(functions, instanceName, fmi2Error, "fmi2Instantiate: %s", load_error);
+    char error[8192];
+    bridge_config config;
+    if (!resources || read_config(resources, &config, error, sizeof error)) {
+        say(functions, instanceName, fmi2Error, "fmi2Instantiate: %s",
+            resources ? error : "out of memory");
         free(resources);
         return NULL;
     }
@@ -227,88 +609,399 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         say(functions, instanceName, fmi2Error,
             "fmi2Instantiate: GUID %s does not match this FMU's %s (modelDescription.xml)",
             fmuGUID ? fmuGUID : "(null)", config.guid);
+        free_config(&config);
         free(resources);
         return NULL;
     }
-    fmi2Component c = api->instantiate(&config, instanceName, resources, functions, visible,
-                                       loggingOn);
-    free(resources);
-    return c;
-}
-
-/* every other function goes to the backend, which checks its component */
-#define FORWARD(name, member, params, args)                                             \
-    FMI2_Export fmi2Status name params {                                               \
-        return api ? api->member args : fmi2Error;                                     \
+    Instance *in = calloc(1, sizeof *in);
+    if (!in) {
+        free_config(&config);
+        free(resources);
+        return NULL;
     }
+    in->name = strdup(instanceName ? instanceName : "");
+    in->cb = *functions;
+    in->fd = -1;
+    /* <model>.so -> <model>_runtime */
+    char runtime[4096];
+    snprintf(runtime, sizeof runtime, "%s", binary);
+    char *dot = strrchr(runtime, '.');
+    if (dot && dot > strrchr(runtime, '/')) *dot = '\0';
+    strncat(runtime, "_runtime", sizeof runtime - strlen(runtime) - 1);
 
-FORWARD(fmi2SetDebugLogging, setDebugLogging,
-        (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[]),
-        (c, on, n, categories))
-FMI2_Export void fmi2FreeInstance(fmi2Component c) {
-    if (api) api->freeInstance(c);
+    int pair[2] = {-1, -1}, shared = memfd("railride-bridge");
+    int failed = shared < 0 || socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, pair) != 0;
+    int spawn_error = failed ? 0 : spawn_runtime(in, runtime, &config, resources, pair[1], shared);
+    if (pair[1] >= 0) close(pair[1]);
+    in->fd = pair[0];
+    if (failed || spawn_error) {
+        if (failed)
+            say(functions, instanceName, fmi2Error, "fmi2Instantiate: cannot make the FMU's "
+                "channel to its runtime: %s", strerror(errno));
+        else
+            say(functions, instanceName, fmi2Error, "fmi2Instantiate: cannot start the FMU's "
+                "runtime %s: %s%s", runtime, strerror(spawn_error),
+                spawn_error == EACCES ? " (is the folder the FMU was extracted to mounted "
+                "noexec? extract it where programs may run)" : "");
+        in->pid = 0;
+        if (shared >= 0) close(shared);
+        free_config(&config);
+        free(resources);
+        free_instance(in);
+        return NULL;
+    }
+    char interpreter[256];
+    snprintf(interpreter, sizeof interpreter, "%s Python, in the FMU's runtime process %d",
+             strcmp(config.runtime, "bundled") == 0 ? "the FMU's own" : "the building machine's",
+             (int)in->pid);
+    begin(in, OP_INSTANTIATE);
+    put_str(in, config.slave_module);
+    put_str(in, config.slave_class);
+    put_str(in, in->name);
+    put_str(in, resources);
+    put_str(in, interpreter);
+    put_i32(in, visible ? 1 : 0);
+    put_i32(in, loggingOn ? 1 : 0);
+    free_config(&config);
+    free(resources);
+    fmi2Status status = call(in, "fmi2Instantiate");
+    if (status == fmi2Fatal) { /* the runtime ended before it could say why: already said */
+        close(shared);
+        free_instance(in);
+        return NULL;
+    }
+    if (status > fmi2Warning || map_memory(in, shared)) {
+        if (status <= fmi2Warning)
+            say(functions, instanceName, fmi2Error, "fmi2Instantiate: the FMU's runtime speaks "
+                "another protocol than its binary (a damaged FMU: extract it again)");
+        close(shared);
+        free_instance(in);
+        return NULL;
+    }
+    close(shared);
+    return in;
 }
-FORWARD(fmi2SetupExperiment, setupExperiment,
-        (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start, fmi2Boolean stopDef,
-         fmi2Real stop),
-        (c, tolDef, tol, start, stopDef, stop))
-FORWARD(fmi2EnterInitializationMode, enterInitializationMode, (fmi2Component c), (c))
-FORWARD(fmi2ExitInitializationMode, exitInitializationMode, (fmi2Component c), (c))
-FORWARD(fmi2Terminate, terminate, (fmi2Component c), (c))
-FORWARD(fmi2Reset, reset, (fmi2Component c), (c))
-FORWARD(fmi2GetReal, getReal,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v))
-FORWARD(fmi2GetInteger, getInteger,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (c, vr, n, v))
-FORWARD(fmi2GetBoolean, getBoolean,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (c, vr, n, v))
-FORWARD(fmi2GetString, getString,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (c, vr, n, v))
-FORWARD(fmi2SetReal, setReal,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),
-        (c, vr, n, v))
-FORWARD(fmi2SetInteger, setInteger,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
-        (c, vr, n, v))
-FORWARD(fmi2SetBoolean, setBoolean,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
-        (c, vr, n, v))
-FORWARD(fmi2SetString, setString,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
-        (c, vr, n, v))
-FORWARD(fmi2GetFMUstate, getFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2SetFMUstate, setFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
-FORWARD(fmi2FreeFMUstate, freeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2SerializedFMUstateSize, serializedFMUstateSize,
-        (fmi2Component c, fmi2FMUstate s, size_t *size), (c, s, size))
-FORWARD(fmi2SerializeFMUstate, serializeFMUstate,
-        (fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t size), (c, s, bytes, size))
-FORWARD(fmi2DeSerializeFMUstate, deSerializeFMUstate,
-        (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *s),
-        (c, bytes, size, s))
-FORWARD(fmi2GetDirectionalDerivative, getDirectionalDerivative,
-        (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
-         size_t nz, const fmi2Real dz[], fmi2Real du[]),
-        (c, u, nu, z, nz, dz, du))
-FORWARD(fmi2SetRealInputDerivatives, setRealInputDerivatives,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
-         const fmi2Real v[]),
-        (c, vr, n, order, v))
-FORWARD(fmi2GetRealOutputDerivatives, getRealOutputDerivatives,
-        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
-         fmi2Real v[]),
-        (c, vr, n, order, v))
-FORWARD(fmi2DoStep, doStep,
-        (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint),
-        (c, t, h, noSetFMUStatePriorToCurrentPoint))
-FORWARD(fmi2CancelStep, cancelStep, (fmi2Component c), (c))
-FORWARD(fmi2GetStatus, getStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v),
-        (c, k, v))
-FORWARD(fmi2GetRealStatus, getRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v),
-        (c, k, v))
-FORWARD(fmi2GetIntegerStatus, getIntegerStatus,
-        (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))
-FORWARD(fmi2GetBooleanStatus, getBooleanStatus,
-        (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
-FORWARD(fmi2GetStringStatus, getStringStatus,
-        (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
+
+/* -- every other function ---------------------------------------------------------------- */
+
+#define INSTANCE(c)                              \
+    Instance *in = (Instance *)(c);              \
+    if (!in) return fmi2Error;                   \
+    if (in->fatal) return fmi2Fatal;
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c) { free_instance((Instance *)c); }
+
+static fmi2Status simple(fmi2Component c, enum bridge_op op, const char *function) {
+    INSTANCE(c);
+    begin(in, op);
+    fmi2Status status = call(in, function);
+    if (op != OP_TERMINATE) in->inputs_set = 0; /* the model starts afresh from here */
+    if (op == OP_RESET) forget_inputs(in);
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
+                                           const fmi2String categories[]) {
+    INSTANCE(c);
+    if (n && !categories) return fmi2Error;
+    begin(in, OP_SET_DEBUG_LOGGING);
+    put_i32(in, on ? 1 : 0);
+    put_u32(in, (uint32_t)n);
+    for (size_t i = 0; i < n; i++) put_str(in, categories[i]);
+    return call(in, "fmi2SetDebugLogging");
+}
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol,
+                                           fmi2Real start, fmi2Boolean stopDef, fmi2Real stop) {
+    INSTANCE(c);
+    begin(in, OP_SETUP_EXPERIMENT);
+    put_i32(in, tolDef ? 1 : 0);
+    put_f64(in, tol);
+    put_f64(in, start);
+    put_i32(in, stopDef ? 1 : 0);
+    put_f64(in, stop);
+    return call(in, "fmi2SetupExperiment");
+}
+
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    return simple(c, OP_ENTER_INITIALIZATION_MODE, "fmi2EnterInitializationMode");
+}
+
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    return simple(c, OP_EXIT_INITIALIZATION_MODE, "fmi2ExitInitializationMode");
+}
+
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c) {
+    return simple(c, OP_TERMINATE, "fmi2Terminate");
+}
+
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c) { return simple(c, OP_RESET, "fmi2Reset"); }
+
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
+                                  fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    INSTANCE(c);
+    if (serve_ahead(in, t, h)) return fmi2OK;
+    begin(in, OP_DO_STEP);
+    put_f64(in, t);
+    put_f64(in, h);
+    put_i32(in, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
+    fmi2Status status = call(in, "fmi2DoStep");
+    in->inputs_set = 0;
+    return status;
+}
+
+/* the values of a get, from the reply's payload */
+static fmi2Status get_values(Instance *in, enum bridge_op op, const char *function,
+                             const fmi2ValueReference vr[], size_t n, void *value, size_t size) {
+    begin(in, op);
+    put_u32(in, (uint32_t)n);
+    put(in, vr, n * sizeof *vr);
+    fmi2Status status = call(in, function);
+    if (status <= fmi2Warning) {
+        const void *p = take(in, n * size);
+        if (p) memcpy(value, p, n * size);
+        else status = fmi2Error;
+    }
+    return status;
+}
+
+static fmi2Status set_values(Instance *in, enum bridge_op op, const char *function,
+                             const fmi2ValueReference vr[], size_t n, const void *value,
+                             size_t size) {
+    begin(in, op);
+    put_u32(in, (uint32_t)n);
+    put(in, vr, n * sizeof *vr);
+    put(in, value, n * size);
+    fmi2Status status = call(in, function);
+    if (status <= fmi2Warning) in->inputs_set = 1;
+    forget_inputs(in);
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                   fmi2Real value[]) {
+    INSTANCE(c);
+    if (n && (!vr || !value)) return fmi2Error;
+    /* the mirrored values need no call */
+    size_t i, count = in->layout.n_reals;
+    for (i = 0; i < n && vr[i] < count && in->valid[vr[i]]; i++) value[i] = in->reals[vr[i]];
+    if (i == n) return fmi2OK;
+    return get_values(in, OP_GET_REAL, "fmi2GetReal", vr, n, value, sizeof(fmi2Real));
+}
+
+FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                      fmi2Integer value[]) {
+    INSTANCE(c);
+    if (n && (!vr || !value)) return fmi2Error;
+    return get_values(in, OP_GET_INTEGER, "fmi2GetInteger", vr, n, value, sizeof(fmi2Integer));
+}
+
+FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                      fmi2Boolean value[]) {
+    INSTANCE(c);
+    if (n && (!vr || !value)) return fmi2Error;
+    return get_values(in, OP_GET_BOOLEAN, "fmi2GetBoolean", vr, n, value, sizeof(fmi2Boolean));
+}
+
+FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                     fmi2String value[]) {
+    INSTANCE(c);
+    if (n && (!vr || !value)) return fmi2Error;
+    begin(in, OP_GET_STRING);
+    put_u32(in, (uint32_t)n);
+    put(in, vr, n * sizeof *vr);
+    fmi2Status status = call(in, "fmi2GetString");
+    if (status > fmi2Warning) return status;
+    /* the strings stay valid until the next call */
+    for (size_t i = 0; i < in->n_strings; i++) free(in->strings[i]);
+    free(in->strings);
+    in->strings = calloc(n ? n : 1, sizeof *in->strings);
+    in->n_strings = in->strings ? n : 0;
+    for (size_t i = 0; i < in->n_strings; i++) {
+        in->strings[i] = take_str(in);
+        value[i] = in->strings[i];
+        if (!value[i]) {
+            say(&in->cb, in->name, fmi2Error, "fmi2GetString: the slave returned no string %zu", i);
+            return fmi2Error;
+        }
+    }
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                   const fmi2Real value[]) {
+    INSTANCE(c);
+    if (n && (!vr || !value)) {
+        say(&in->cb, in->name, fmi2Error, "fmi2SetReal: NULL array for %zu values", n);
+        return fmi2Error;
+    }
+    if (take_inputs(in, vr, n, value)) return fmi2OK;
+    return set_values(in, OP_SET_REAL, "fmi2SetReal", vr, n, value, sizeof(fmi2Real));
+}
+
+FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                      const fmi2Integer value[]) {
+    INSTANCE(c);
+    if (n && (!vr || !value)) {
+        say(&in->cb, in->name, fmi2Error, "fmi2SetInteger: NULL array for %zu values", n);
+        return fmi2Error;
+    }
+    return set_values(in, OP_SET_INTEGER, "fmi2SetInteger", vr, n, value, sizeof(fmi2Integer));
+}
+
+FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                      const fmi2Boolean value[]) {
+    INSTANCE(c);
+    if (n && (!vr || !value)) {
+        say(&in->cb, in->name, fmi2Error, "fmi2SetBoolean: NULL array for %zu values", n);
+        return fmi2Error;
+    }
+    return set_values(in, OP_SET_BOOLEAN, "fmi2SetBoolean", vr, n, value, sizeof(fmi2Boolean));
+}
+
+FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                     const fmi2String value[]) {
+    INSTANCE(c);
+    if (n && (!vr || !value)) return fmi2Error;
+    for (size_t i = 0; i < n; i++)
+        if (!value[i]) {
+            say(&in->cb, in->name, fmi2Error, "fmi2SetString: value %zu is NULL", i);
+            return fmi2Error;
+        }
+    begin(in, OP_SET_STRING);
+    put_u32(in, (uint32_t)n);
+    put(in, vr, n * sizeof *vr);
+    for (size_t i = 0; i < n; i++) put_str(in, value[i]);
+    fmi2Status status = call(in, "fmi2SetString");
+    if (status <= fmi2Warning) in->inputs_set = 1;
+    return status;
+}
+
+/* -- FMU state: a number the runtime knows the state by ------------------------------------ */
+
+FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    INSTANCE(c);
+    if (!state) return fmi2Error;
+    begin(in, OP_GET_STATE);
+    put_u32(in, (uint32_t)(uintptr_t)*state); /* FMI: a given state is overwritten */
+    fmi2Status status = call(in, "fmi2GetFMUstate");
+    if (status <= fmi2Warning) *state = (fmi2FMUstate)(uintptr_t)take_u32(in);
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    INSTANCE(c);
+    if (!state) {
+        say(&in->cb, in->name, fmi2Error, "fmi2SetFMUstate: NULL state");
+        return fmi2Error;
+    }
+    begin(in, OP_SET_STATE);
+    put_u32(in, (uint32_t)(uintptr_t)state);
+    fmi2Status status = call(in, "fmi2SetFMUstate");
+    in->inputs_set = 0;
+    forget_inputs(in);
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    INSTANCE(c);
+    if (!state || !*state) return fmi2OK;
+    begin(in, OP_FREE_STATE);
+    put_u32(in, (uint32_t)(uintptr_t)*state);
+    *state = NULL;
+    return call(in, "fmi2FreeFMUstate");
+}
+
+static fmi2Status unsupported(fmi2Component c, const char *function, const char *why) {
+    INSTANCE(c);
+    say(&in->cb, in->name, fmi2Error, "%s is not supported (%s)", function, why);
+    return fmi2Error;
+}
+
+FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
+    (void)s, (void)n;
+    return unsupported(c, "fmi2SerializedFMUstateSize", "canSerializeFMUstate = false");
+}
+
+FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[],
+                                             size_t n) {
+    (void)s, (void)b, (void)n;
+    return unsupported(c, "fmi2SerializeFMUstate", "canSerializeFMUstate = false");
+}
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n,
+                                               fmi2FMUstate *s) {
+    (void)s, (void)b, (void)n;
+    return unsupported(c, "fmi2DeSerializeFMUstate", "canSerializeFMUstate = false");
+}
+
+FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],
+                                                    size_t nu, const fmi2ValueReference z[],
+                                                    size_t nz, const fmi2Real dz[],
+                                                    fmi2Real du[]) {
+    (void)u, (void)nu, (void)z, (void)nz, (void)dz, (void)du;
+    return unsupported(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative = false");
+}
+
+FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                   size_t n, const fmi2Integer order[],
+                                                   const fmi2Real v[]) {
+    (void)vr, (void)n, (void)order, (void)v;
+    return unsupported(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs = false");
+}
+
+FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                    size_t n, const fmi2Integer order[],
+                                                    fmi2Real v[]) {
+    (void)vr, (void)n, (void)order, (void)v;
+    return unsupported(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder = 0");
+}
+
+FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c) {
+    return unsupported(c, "fmi2CancelStep", "fmi2DoStep never returns fmi2Pending");
+}
+
+/* -- status queries -------------------------------------------------------------------------- */
+
+FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
+    INSTANCE(c);
+    (void)k, (void)v;
+    return fmi2Discard; /* no asynchronous steps: nothing pending */
+}
+
+FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    INSTANCE(c);
+    if (!v) return fmi2Error;
+    begin(in, OP_REAL_STATUS);
+    put_i32(in, (int32_t)k);
+    fmi2Status status = call(in, "fmi2GetRealStatus");
+    double value = take_f64(in);
+    if (status == fmi2OK) *v = value;
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k,
+                                            fmi2Integer *v) {
+    INSTANCE(c);
+    (void)k, (void)v;
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k,
+                                            fmi2Boolean *v) {
+    INSTANCE(c);
+    if (!v) return fmi2Error;
+    begin(in, OP_BOOLEAN_STATUS);
+    put_i32(in, (int32_t)k);
+    fmi2Status status = call(in, "fmi2GetBooleanStatus");
+    uint32_t value = take_u32(in);
+    if (status == fmi2OK) *v = value ? fmi2True : fmi2False;
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k,
+                                           fmi2String *v) {
+    INSTANCE(c);
+    (void)k, (void)v;
+    return fmi2Discard;
+}

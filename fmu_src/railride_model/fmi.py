@@ -24,7 +24,8 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from .interface import OTHER_REAL_UNITS, VEHICLE_VARIABLES, simulator_from_values
 from .parameters import MAX_BENDING_FREQUENCY_HZ, UNITS, VehicleParameters, as_typed
-from .simulation import MAX_SEED, MAX_TRACK_A, SPEED_RANGE_KMH, VehicleSimulator, output_table
+from .simulation import (AHEAD_STEPS, MAX_SEED, MAX_TRACK_A, SPEED_RANGE_KMH, VehicleSimulator,
+                         output_table)
 from .track import FRA_CLASSES, FRA_DEFAULT_CLASS, SPECTRA, TRACK_QUALITY_A
 from .vehicle import VehicleModel
 
@@ -236,6 +237,20 @@ class RailVehicle(Fmi2Slave):
             raise FloatingPointError(f"non-finite output at t = "
                                      f"{as_typed(current_time + step_size)!r} s")
         return True
+
+    # -- steps computed ahead, served by the bridge's host side (railride_bridge) ----------
+    #: most steps computed ahead at once [-]
+    fmi_ahead_capacity = AHEAD_STEPS
+
+    def fmi_ahead(self):
+        """The simulator's block of steps computed ahead (outputs in the order of
+        :attr:`fmi_mirrored_reals`), or None."""
+        return None if self._sim is None else self._sim.ahead
+
+    def fmi_advance(self, steps, time):
+        """The bridge served ``steps`` steps of :meth:`fmi_ahead` itself, up to ``time`` [s]."""
+        self._sim.advance(steps, time)
+        self._refresh_outputs()
 
     def get_real(self, vrs):
         # under pythonfmu's binary, one batched call of every output per step: one conversion

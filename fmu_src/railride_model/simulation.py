@@ -327,6 +327,23 @@ class VehicleSimulator:
         self._steady = True
         self.time = current_time + step_size
 
+    @property
+    def ahead(self) -> _Ahead | None:
+        """The block of steps computed ahead, or None while stepping one at a time."""
+        return self._ahead
+
+    def advance(self, steps: int, time: float) -> None:
+        """Take the next ``steps`` steps of :attr:`ahead` as :meth:`step` would, the last of
+        them ending at ``time`` [s]: a host that served them from the block itself (the FMU's
+        bridge) tells the simulator so."""
+        a = self._ahead
+        if a is None or not 0 < steps <= a.count - a.served:
+            raise ValueError(f"cannot advance {steps} steps: "
+                             f"{0 if a is None else a.count - a.served} computed ahead")
+        a.served += steps
+        a.grid.steps += steps
+        self.time = time
+
     def _single_step(self, k: int) -> None:
         d = self._discrete(self._grid.step_size)
         if self.track is not None:
@@ -457,6 +474,11 @@ class _Ahead:
     finite: bool         # every output of the block is finite
     track: tuple[np.ndarray, np.ndarray] | None  # axle displacements, velocities after each step
     served: int = 1
+
+    @property
+    def step_size(self) -> float:
+        """[s]"""
+        return self.grid.step_size
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:

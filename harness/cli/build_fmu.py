@@ -8,8 +8,11 @@ it somewhere else with --out.
 
 The FMU's binary is the native bridge of fmu_src/railride_bridge, compiled with the system C
 compiler ($CC, else cc or gcc), so that C hosts load it without any environment; where there
-is none, pythonfmu's prebuilt binary is used, with a warning. The FMU records where this
-Python environment is (it runs there), and the same sources build the same bytes. The model
+is none, pythonfmu's prebuilt binary is used, with a warning. By default the FMU carries the
+Python it runs (libpython, the standard-library modules and the packages the model imports):
+it runs on any Linux x86_64 machine, with no Python installed, next to any Python in the host.
+--machine-bound leaves that out: a small FMU that runs this machine's Python from this
+environment, for quick runs here only. The same sources build the same bytes. The model
 package goes into the FMU under a name that carries the hash of its sources, so an FMU built
 from other sources can never pick up this one's code in the same process. Without --out the
 FMU goes to artifacts/RailVehicle.fmu, where the other commands look for it.
@@ -28,10 +31,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=DEFAULT_FMU, metavar="PATH.fmu",
                         help=f"where to write the FMU, a file ending in .fmu (default "
                              f"{DEFAULT_FMU}); an FMU there is replaced")
+    parser.add_argument("--machine-bound", action="store_true",
+                        help="run this machine's Python from this environment instead of "
+                             "carrying one: a small FMU, quick to build, that runs only here "
+                             "(for runs on the building machine; hand others the default)")
 
 
 def run(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out", kind="zip", suffixes=(".fmu",))
-    path = build_fmu(args.out)
-    print(f"built {path} (model sources {source_hash()})")
+    path = build_fmu(args.out, runtime="machine" if args.machine_bound else "bundled")
+    kind = "machine-bound" if args.machine_bound else "self-contained"
+    print(f"built {path} ({kind}, model sources {source_hash()})")
     return 0

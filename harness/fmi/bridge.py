@@ -2,13 +2,15 @@
 
 :func:`build_with_bridge` runs pythonfmu's builder on a slave script, then repacks its FMU:
 
-- ``binaries/linux64/<model>.so`` and ``<model>_python.so`` compiled from ``fmu_src/railride_bridge``
-  with the system C compiler (``$CC``, else ``cc`` or ``gcc``), replacing pythonfmu's binary;
-  with no compiler (or no Python headers) pythonfmu's binary stays, with a warning saying what
-  that costs;
+- ``binaries/linux64/<model>.so`` (the library a host loads) and ``<model>_runtime`` (the
+  process the model runs in) compiled from ``fmu_src/railride_bridge`` with the system C
+  compiler (``$CC``, else ``cc`` or ``gcc``), replacing pythonfmu's binary; with no compiler
+  (or no Python headers) pythonfmu's binary stays, with a warning saying what that costs;
 - the bridge's package as ``resources/railride_bridge_<hash>/`` and ``resources/bridge.txt``,
-  which tells the loader where the building Python is (its libpython, ``sys.base_prefix`` and
-  site directories);
+  which tells the runtime which Python to start: the FMU's own (``runtime="bundled"``, the
+  default: :mod:`.runtime` puts a Python with the packages the model imports into
+  ``resources/python/``) or the building machine's (``runtime="machine"``: its libpython,
+  ``sys.base_prefix``, standard library and site directories, by absolute path);
 - ``modelDescription.xml`` with a GUID derived from the sources and without pythonfmu's build
   time, and a zip with fixed order, times and permissions: the same sources in the same
   environment give the same bytes.
@@ -37,9 +39,11 @@ from typing import Callable, Iterable
 
 # found, not imported: the package imports numpy, and railride.cli.leave needs this module
 BRIDGE_DIR = Path(importlib.util.find_spec("railride_bridge").origin).resolve().parent
-BRIDGE_SOURCES = ("__init__.py", "bridge.h", "loader.c", "backend.c")
+BRIDGE_SOURCES = ("__init__.py", "bridge.py", "server.py", "bridge.h", "loader.c", "runtime.c")
+#: where the model's Python comes from: the FMU's own, or the building machine's
+RUNTIMES = ("bundled", "machine")
 PLATFORM = "linux64"
-_CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=gnu11", "-Wall")
+_CFLAGS = ("-O2", "-fvisibility=hidden", "-std=gnu11", "-Wall")
 _GUID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "railride FMU")
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -75,21 +79,22 @@ def _fmi_headers() -> Path:
 
 
 def _compile(compiler: str, out_dir: Path, model_identifier: str) -> list[Path]:
-    """Compile loader and backend into ``out_dir``; raises RuntimeError with the reason."""
+    """Compile loader and runtime into ``out_dir``; raises RuntimeError with the reason."""
     include = Path(sysconfig.get_paths()["include"])
     if not (include / "Python.h").exists():
         raise RuntimeError(f"no Python headers (Python.h) in {include}; install the Python "
                            "development package")
     with tempfile.TemporaryDirectory(prefix="railride_bridge_") as tmp:
-        for name in BRIDGE_SOURCES[1:]:
+        for name in BRIDGE_SOURCES[3:]:
             shutil.copy(BRIDGE_DIR / name, Path(tmp) / name)
-        targets = [(f"{model_identifier}.so", "loader.c", ["-ldl", "-lpthread"], []),
-                   (f"{model_identifier}_python.so", "backend.c", ["-Wl,-z,nodelete"],
-                    [f"-I{include}"])]
+        targets = [(f"{model_identifier}.so", "loader.c", ["-shared", "-fPIC"], [], ["-ldl"]),
+                   # the runtime includes Python.h for PyConfig's layout, and loads libpython
+                   (f"{model_identifier}_runtime", "runtime.c", ["-fPIE", "-pie"],
+                    [f"-I{include}"], ["-ldl"])]
         built = []
-        for target, source, libs, includes in targets:
+        for target, source, kind, includes, libs in targets:
             # relative names in a scratch folder: no path of this machine ends up in the binary
-            command = [*compiler.split(), *_CFLAGS, f"-frandom-seed={target}",
+            command = [*compiler.split(), *_CFLAGS, *kind, f"-frandom-seed={target}",
                        f"-I{_fmi_headers()}", *includes, "-o", target, source, *libs]
             done = subprocess.run(command, cwd=tmp, capture_output=True, text=True)
             if done.returncode != 0:
@@ -120,13 +125,31 @@ def _site_directories() -> list[str]:
     return [d for d in dirs if os.path.isdir(d)]
 
 
-def bridge_config(guid: str, slave_module: str, slave_class: str, bridge_module: str) -> str:
-    """The text of ``resources/bridge.txt`` for this Python environment."""
-    lines = ["# railride FMI bridge: the Python this FMU was built with (railride build-fmu)",
-             f"python_library {_python_library()}",
+def _standard_library() -> list[str]:
+    """This interpreter's own module folders (standard library, lib-dynload), in import order."""
+    base = os.path.realpath(sys.base_prefix)
+    return [d for d in sys.path if d and os.path.realpath(d).startswith(base + os.sep)
+            and "site-packages" not in Path(d).parts and os.path.exists(d)]
+
+
+def machine_config() -> list[str]:
+    """The lines of ``resources/bridge.txt`` that name this machine's Python (``runtime="machine"``)."""
+    if not _python_library():
+        raise RuntimeError("this Python has no shared library (libpython) for the FMU's runtime "
+                           "to load; use one configured with --enable-shared")
+    return ["runtime machine",
+            f"python_library {_python_library()}",
+            f"python_home {sys.base_prefix}",
+            *(f"python_path {d}" for d in _standard_library() + _site_directories())]
+
+
+def bridge_config(python: list[str], guid: str, slave_module: str, slave_class: str,
+                  bridge_module: str) -> str:
+    """The text of ``resources/bridge.txt``: the Python to start (``python``, its lines) and
+    the slave."""
+    lines = ["# railride FMI bridge: the Python the FMU's runtime starts, and the slave it runs",
+             *python,
              f"python_version {sys.version_info.major}.{sys.version_info.minor}",
-             f"python_home {sys.base_prefix}",
-             *(f"python_path {d}" for d in _site_directories()),
              f"bridge_module {bridge_module}",
              f"slave_module {slave_module}",
              f"slave_class {slave_class}",
@@ -139,8 +162,11 @@ def derive_guid(tag: str, model_description: str) -> str:
     return str(uuid.uuid5(_GUID_NAMESPACE, f"{tag}\n{model_description}"))
 
 
-def _fix_model_description(text: str, tag: str) -> tuple[str, str]:
-    """(modelDescription.xml with a derived GUID and no build time, the GUID)."""
+def _fix_model_description(text: str, tag: str, needs_execution_tool: bool) -> tuple[str, str]:
+    """(modelDescription.xml with a derived GUID, no build time and the given
+    ``needsExecutionTool``, the GUID)."""
+    text = re.sub(r'needsExecutionTool="[^"]*"',
+                  f'needsExecutionTool="{str(needs_execution_tool).lower()}"', text, count=1)
     head = re.search(r"<fmiModelDescription\b[^>]*>", text)
     root = re.sub(r'\s+generationDateAndTime="[^"]*"', "", head.group(0))
     stripped = re.sub(r'\s+guid="[^"]*"', "", root)
@@ -156,7 +182,8 @@ def write_reproducible_zip(entries: dict[str, bytes], out: Path) -> None:
         for name in sorted(entries):
             info = zipfile.ZipInfo(name, date_time=_ZIP_TIME)
             info.create_system = 3
-            info.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
+            executable = name.startswith("binaries/") or name.endswith(".so")
+            info.external_attr = (0o755 if executable else 0o644) << 16
             info.compress_type = zipfile.ZIP_DEFLATED
             z.writestr(info, entries[name], compresslevel=6)
     os.replace(tmp, out)
@@ -170,7 +197,7 @@ def _package_entries(source: Path, prefix: str) -> dict[str, bytes]:
 
 def build_with_bridge(script: Path, out: Path, *, tag: str,
                       project_files: Iterable[Path] = (), native: bool | None = None,
-                      warn: Warn = print_warning, **options) -> Path:
+                      runtime: str = "bundled", warn: Warn = print_warning, **options) -> Path:
     """Build a pythonfmu slave script into an FMU at ``out`` with the native bridge.
 
     Parameters
@@ -187,11 +214,18 @@ def build_with_bridge(script: Path, out: Path, *, tag: str,
         True: the bridge must be compiled (RuntimeError if it cannot); False: pythonfmu's
         binary; None: the bridge where a C compiler is found, else pythonfmu's binary and
         a warning.
+    runtime
+        ``"bundled"``: the FMU carries the Python it runs (:mod:`.runtime`), runs where the
+        building machine's Python is absent and declares ``needsExecutionTool="false"``;
+        ``"machine"``: it runs the building machine's Python, found by absolute paths, so
+        only there (small and quick to build). pythonfmu's binary is always ``"machine"``.
     options
         pythonfmu's model options (``canGetAndSetFMUstate=True``, ...).
     """
     from pythonfmu.builder import FmuBuilder, get_model_class
 
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}; got {runtime!r}")
     script, out = Path(script), Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="railride_fmu_") as tmp:
@@ -206,18 +240,30 @@ def build_with_bridge(script: Path, out: Path, *, tag: str,
                 sys.path.remove(str(script.parent))
         with zipfile.ZipFile(built) as z:
             entries = {name: z.read(name) for name in z.namelist() if not name.endswith("/")}
-        model_description, guid = _fix_model_description(
-            entries["modelDescription.xml"].decode("utf-8"), tag)
-        entries["modelDescription.xml"] = model_description.encode("utf-8")
-        model_identifier = re.search(r'modelIdentifier="([^"]*)"', model_description).group(1)
+        text = entries["modelDescription.xml"].decode("utf-8")
+        model_identifier = re.search(r'modelIdentifier="([^"]*)"', text).group(1)
         binaries = _native_binaries(tmp, model_identifier, native, warn)
+        bundled = bool(binaries) and runtime == "bundled"
+        model_description, guid = _fix_model_description(text, tag, not bundled)
+        entries["modelDescription.xml"] = model_description.encode("utf-8")
         if binaries:
             for path in binaries:
                 entries[f"binaries/{PLATFORM}/{path.name}"] = path.read_bytes()
             bridge_module = f"railride_bridge_{bridge_hash()}"
             entries.update(_package_entries(BRIDGE_DIR, f"resources/{bridge_module}"))
+            if bundled:
+                from .runtime import bundle
+
+                python, files = bundle(tmp / "runtime")
+                entries.update(files)
+                # the FMU runs by itself on this platform only
+                entries = {name: data for name, data in entries.items()
+                           if not name.startswith("binaries/") or
+                           name.startswith(f"binaries/{PLATFORM}/")}
+            else:
+                python = machine_config()
             entries["resources/bridge.txt"] = bridge_config(
-                guid, script.stem, slave_class, bridge_module).encode("utf-8")
+                python, guid, script.stem, slave_class, bridge_module).encode("utf-8")
         write_reproducible_zip(entries, out)
     return out
 

@@ -57,11 +57,12 @@ def file_sha256(path: str | Path) -> str:
 
 
 def build_fmu(out: str | Path = DEFAULT_FMU, *, native: bool | None = None,
-              warn: Warn = print_warning) -> Path:
+              runtime: str = "bundled", warn: Warn = print_warning) -> Path:
     """Build the FMU at ``out`` from the current sources and return its path.
 
-    ``native`` and ``warn`` as for :func:`.bridge.build_with_bridge`: by default the native
-    bridge where a C compiler is found, else pythonfmu's binary with a warning.
+    ``native``, ``runtime`` and ``warn`` as for :func:`.bridge.build_with_bridge`: by default
+    the native bridge where a C compiler is found (else pythonfmu's binary with a warning),
+    carrying its own Python (``runtime="machine"``: this machine's).
     """
     tag = source_hash()
     with tempfile.TemporaryDirectory(prefix="railride_fmu_") as tmp:
@@ -71,7 +72,8 @@ def build_fmu(out: str | Path = DEFAULT_FMU, *, native: bool | None = None,
         script = tmp / f"{_SCRIPT_PREFIX}{tag}.py"
         script.write_text(_SCRIPT.format(tag=tag))
         return build_with_bridge(script, Path(out), tag=tag, project_files=[package],
-                                 native=native, warn=warn, canGetAndSetFMUstate=True)
+                                 native=native, runtime=runtime, warn=warn,
+                                 canGetAndSetFMUstate=True)
 
 
 def embedded_hash(fmu: str | Path) -> str | None:

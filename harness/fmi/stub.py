@@ -122,7 +122,8 @@ def build_stub_fmu(out_dir: str | Path, kind: str = "scripted", native: bool = T
                    outputs: Sequence[tuple[str, str]] = OUTPUTS) -> Path:
     """Build the ``scripted`` or ``noop`` stub FMU into ``out_dir`` and return its path.
 
-    Like railride's own FMU, with the native bridge (``native=False``: pythonfmu's binary).
+    Like railride's own FMU, with the native bridge (``native=False``: pythonfmu's binary),
+    machine-bound: stubs are for this machine's tests and benchmarks.
 
     Parameters
     ----------
@@ -141,4 +142,5 @@ def build_stub_fmu(out_dir: str | Path, kind: str = "scripted", native: bool = T
     source = _SOURCE.format(outputs=tuple(outputs), scripted=kind == "scripted", class_name=class_name)
     script.write_text(source)
     tag = hashlib.sha256((source + bridge_hash()).encode()).hexdigest()[:12]
-    return build_with_bridge(script, out_dir / f"{class_name}.fmu", tag=tag, native=native)
+    return build_with_bridge(script, out_dir / f"{class_name}.fmu", tag=tag, native=native,
+                             runtime="machine")
