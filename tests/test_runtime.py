@@ -140,9 +140,22 @@ def test_required_glibc_agrees_with_objdump(built):
     # the oracle: the versions of the dynamic symbols libpython imports, as objdump lists them
     symbols = subprocess.run(["objdump", "-T", str(library)], capture_output=True, text=True,
                              check=True).stdout
-    versions = {(int(major), int(minor)) for major, minor in
-                re.findall(r"\bGLIBC_(\d+)\.(\d+)", symbols)}
+    versions = {tuple(map(int, v.split("."))) for v in re.findall(r"\bGLIBC_([\d.]+\d)", symbols)}
     assert needs.minimum == max(versions)
-    machine = tuple(map(int, os.confstr("CS_GNU_LIBC_VERSION").split()[1].split(".")[:2]))
+    machine = tuple(map(int, os.confstr("CS_GNU_LIBC_VERSION").split()[1].split(".")))
     assert runtime.required_glibc(
         {n: p for n, p in bundle.sources.items() if n in bundle.needed}).minimum <= machine
+
+
+def test_bridge_lines_name_the_bundled_files(built):
+    _, bundle = built
+    lines = dict(line.split(" ", 1) for line in bundle.bridge_lines()
+                 if not line.startswith(("python_path", "python_preload")))
+    assert f"resources/{lines['python_library']}" == bundle.layout.library in bundle.entries
+    assert lines["python_version"] == f"{sys.version_info.major}.{sys.version_info.minor}"
+    for line in bundle.bridge_lines():
+        key, path = line.split(" ", 1)
+        if key in ("python_home", "python_path", "python_preload"):
+            name = f"resources/{path}"
+            assert name in bundle.entries or any(n.startswith(name + "/")
+                                                 for n in bundle.entries), line

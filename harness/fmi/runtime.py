@@ -81,6 +81,8 @@ class Layout:
     """
 
     version: tuple[int, int] = sys.version_info[:2]
+    #: libpython's file name: its soname (``INSTSONAME``), e.g. ``libpython3.11.so.1.0``
+    library_name: str = sysconfig.get_config_var("INSTSONAME") or ""
     root: str = "resources/python"
 
     @property
@@ -90,7 +92,7 @@ class Layout:
 
     @property
     def library(self) -> str:
-        return f"{self.lib}/libpython{self.version[0]}.{self.version[1]}.so.1.0"
+        return f"{self.lib}/{self.library_name}"
 
     @property
     def stdlib_zip(self) -> str:
@@ -106,7 +108,8 @@ class Layout:
 
     @property
     def module_search_paths(self) -> tuple[str, str, str]:
-        """``PyConfig.module_search_paths``, in order (the model's folder comes after)."""
+        """``PyConfig.module_search_paths``, in order; the launcher adds ``resources/``
+        after them, where the build puts the model and the bridge's package."""
         return (self.stdlib_zip, self.dynload, self.site_packages)
 
     @staticmethod
@@ -150,13 +153,41 @@ class Runtime:
     sources: dict[str, Path] = field(repr=False)
 
     def bridge_lines(self) -> list[str]:
-        """The ``bridge.txt`` lines that say where the runtime is, relative to ``resources/``."""
+        """The ``bridge.txt`` lines that say where the runtime is, relative to ``resources/``.
+
+        ``python_preload`` lines come in the order the launcher must ``dlopen`` them
+        (``RTLD_NOW | RTLD_GLOBAL``), before libpython: a module needing one then finds it
+        loaded, by its soname.
+        """
         layout = self.layout
         return [f"python_library {layout.relative(layout.library)}",
                 f"python_version {layout.version[0]}.{layout.version[1]}",
                 f"python_home {layout.relative(layout.root)}",
                 *(f"python_path {layout.relative(p)}" for p in layout.module_search_paths),
                 *(f"python_preload {layout.relative(p)}" for p in self.preload)]
+
+    def sizes(self) -> dict[str, tuple[int, int]]:
+        """Part -> (bytes, bytes deflated as the FMU's zip does it: level 6), largest first.
+
+        A part is a site-packages distribution folder (``numpy``, ``numpy.libs``), the
+        standard-library zip, ``lib-dynload``, or one file of ``lib/``.
+        """
+        parts: dict[str, list[int]] = {}
+        for name, data in self.entries.items():
+            relative = name.removeprefix(self.layout.site_packages + "/")
+            if relative != name:
+                part = relative.split("/")[0] if "/" in relative else "site-packages (modules)"
+            elif name.startswith(self.layout.dynload + "/"):
+                part = "lib-dynload"
+            else:
+                part = name.removeprefix(self.layout.lib + "/")
+            deflate = zlib.compressobj(6, zlib.DEFLATED, -15)
+            compressed = len(deflate.compress(data)) + len(deflate.flush())
+            total = parts.setdefault(part, [0, 0])
+            total[0] += len(data)
+            total[1] += compressed
+        return {part: (size, packed) for part, (size, packed)
+                in sorted(parts.items(), key=lambda item: -item[1][1])}
 
 
 def read_elf(path: str | Path) -> ElfFile:
@@ -197,10 +228,10 @@ def read_elf(path: str | Path) -> ElfFile:
 class GlibcRequirement:
     """The glibc version a set of ELF files needs: per file, and the highest."""
 
-    by_file: dict[str, tuple[int, int] | None]
+    by_file: dict[str, tuple[int, ...] | None]
 
     @property
-    def minimum(self) -> tuple[int, int] | None:
+    def minimum(self) -> tuple[int, ...] | None:
         versions = [v for v in self.by_file.values() if v is not None]
         return max(versions) if versions else None
 
@@ -211,7 +242,8 @@ class GlibcRequirement:
 
 
 def required_glibc(files: dict[str, str | Path]) -> GlibcRequirement:
-    """The highest ``GLIBC_x.y`` symbol version each file (name -> path) needs.
+    """The highest ``GLIBC_x.y[.z]`` symbol version each file (name -> path) needs, as a
+    tuple of ints.
 
     Read from the ELF version needs (``.gnu.version_r``): the loader refuses a file whose
     needed version the machine's glibc does not define, so the highest one over the bundle
@@ -227,9 +259,8 @@ def required_glibc(files: dict[str, str | Path]) -> GlibcRequirement:
                     raise RuntimeError(f"{name} ({path}) needs GLIBC_PRIVATE of {library}: it "
                                        "runs with the building machine's glibc only; leave "
                                        "it out of the runtime")
-                found = re.fullmatch(r"GLIBC_(\d+)\.(\d+)(?:\.\d+)?", version)
-                if found:
-                    versions.append((int(found.group(1)), int(found.group(2))))
+                if re.fullmatch(r"GLIBC_\d+(\.\d+)+", version):
+                    versions.append(tuple(int(n) for n in version[6:].split(".")))
         by_file[name] = max(versions) if versions else None
     return GlibcRequirement(by_file)
 
@@ -244,9 +275,8 @@ def site_directories() -> list[str]:
     return [d for d in site.getsitepackages() if os.path.isdir(d)]
 
 
-def probe(python: str = sys.executable, server_modules: tuple[str, ...] = SERVER_MODULES
-          ) -> Probe:
-    """Run the probe in a subprocess of ``python`` with an empty environment.
+def probe(server_modules: tuple[str, ...] = SERVER_MODULES) -> Probe:
+    """Run the probe in a subprocess of this interpreter with an empty environment.
 
     The probe's ``sys.path`` is the standard library (``-I -S``), the site directories and
     the folders of ``railride_model`` and ``railride_bridge``. Raises RuntimeError with the
@@ -256,7 +286,7 @@ def probe(python: str = sys.executable, server_modules: tuple[str, ...] = SERVER
              *sorted({str(_package_folder(n)) for n in ("railride_model", "railride_bridge")})]
     with tempfile.TemporaryDirectory(prefix="railride_probe_") as tmp:
         report = Path(tmp) / "report.txt"
-        command = [python, "-I", "-S", "-B", "-X", "utf8", str(PROBE_SCRIPT), str(report),
+        command = [sys.executable, "-I", "-S", "-B", "-X", "utf8", str(PROBE_SCRIPT), str(report),
                    *paths, "--", *server_modules]
         done = subprocess.run(command, capture_output=True, text=True, env={}, cwd=tmp)
         if done.returncode != 0:
