@@ -159,3 +159,11 @@ def test_bridge_lines_name_the_bundled_files(built):
             name = f"resources/{path}"
             assert name in bundle.entries or any(n.startswith(name + "/")
                                                  for n in bundle.entries), line
+
+
+def test_a_module_from_elsewhere_is_refused_with_its_file(tmp_path):
+    stray = tmp_path / "stray.py"
+    stray.write_text("")
+    found = runtime.Probe({"stray": str(stray)}, (), {})
+    with pytest.raises(RuntimeError, match="stray.py, which is neither in the standard"):
+        runtime.runtime_entries(found)

@@ -196,11 +196,15 @@ def read_elf(path: str | Path) -> ElfFile:
     ``readelf`` (binutils, installed with the C compiler the bridge needs) rather than a
     Python ELF parser: it is the reference reader of these sections, and no dependency.
     """
-    done = subprocess.run(["readelf", "--wide", "--dynamic", "--version-info", str(path)],
+    readelf = shutil.which("readelf")
+    if readelf is None:
+        raise RuntimeError("no readelf found: the runtime's assembly reads the bundled ELF "
+                           "files with binutils' readelf; install binutils")
+    done = subprocess.run([readelf, "--wide", "--dynamic", "--version-info", str(path)],
                           capture_output=True, text=True)
     if done.returncode != 0:
-        raise RuntimeError(f"readelf cannot read {path}: {done.stderr.strip()}; the runtime "
-                           "needs binutils' readelf (install binutils)")
+        raise RuntimeError(f"readelf cannot read {path} (an ELF shared library is expected): "
+                           f"{done.stderr.strip()}")
     text = done.stdout
     needed = tuple(re.findall(r"\(NEEDED\)\s+Shared library: \[([^\]]+)\]", text))
     soname = re.search(r"\(SONAME\)\s+Library soname: \[([^\]]+)\]", text)
