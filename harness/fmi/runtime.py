@@ -367,9 +367,12 @@ def runtime_entries(python_probe: Probe | None = None, *, sourceless: bool = Tru
     python_probe
         What the model imports; by default :func:`probe` of this interpreter.
     sourceless
-        True: site-packages modules as sourceless ``.pyc`` (Python does not write bytecode
-        in the FMU's folder, so ``.py`` would be compiled on every start); False: as ``.py``
-        (for measuring what that costs).
+        True: site-packages modules as sourceless ``.pyc``; False: as ``.py``. Python does
+        not write bytecode in the FMU's folder, so ``.py`` are compiled on every start:
+        measured with tests/benchmarks/bench_runtime.py, that doubles the time to import
+        numpy, pythonfmu and the model (0.42 s -> 0.98 s; with scipy 1.6 s -> 6.5 s), so
+        every package goes as ``.pyc``. Their tracebacks show file and line, not the source
+        line (the model itself ships as ``.py``).
     """
     found = python_probe or probe()
     layout = Layout()
