@@ -340,8 +340,9 @@ def _python_library() -> Path:
         if name and path.is_file() and ".so" in path.name:
             return path.resolve()
     raise RuntimeError(f"Python {sys.version.split()[0]} at {sys.base_prefix} has no shared "
-                       "libpython (Py_ENABLE_SHARED is 0): the FMU's runtime needs one; use a "
-                       "Python built with --enable-shared")
+                       f"libpython in {sysconfig.get_config_var('LIBDIR')} (Py_ENABLE_SHARED = "
+                       f"{sysconfig.get_config_var('Py_ENABLE_SHARED')}): the FMU's runtime "
+                       "needs one; use a Python built with --enable-shared")
 
 
 def _system_library(soname: str, maps: tuple[str, ...]) -> Path:
@@ -403,7 +404,8 @@ def runtime_entries(python_probe: Probe | None = None, *, sourceless: bool = Tru
                 stdlib_members[shown[:-3] + ".pyc"] = _compile(file, shown, scratch)
             elif (base := next((s for s in sites if file.is_relative_to(s)), None)) is not None:
                 relative = file.relative_to(base).as_posix()
-                package_dirs.add((base, file.parent))
+                if file.parent != base:  # a package's folder, not site-packages itself
+                    package_dirs.add((base, file.parent))
                 if file.suffix == ".py" and sourceless:
                     name = f"{layout.site_packages}/{relative[:-3]}.pyc"
                     entries[name] = _compile(file, relative, scratch)
