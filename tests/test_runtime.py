@@ -104,7 +104,7 @@ def test_runtime_runs_the_model_without_the_building_python(built, tmp_path):
     # everything came from the FMU's folder
     assert [f for f in report["files"] if f and not f.startswith(str(fmu))] == []
     assert [f for f in report["maps"] if ".so" in f and not f.startswith(str(fmu))
-            and Path(f).name not in runtime.GLIBC_SONAMES] == []
+            and Path(f).name not in runtime.SYSTEM_SONAMES] == []
     outputs = report["outputs"]
     assert set(outputs) == set(found.outputs) >= {name for name, _ in SCENARIOS}
     for name, expected in found.outputs.items():
@@ -121,7 +121,7 @@ def test_every_needed_library_is_bundled_or_glibc(built):
     _, bundle = built
     bundled = {Path(name).name for name in bundle.entries}
     for name, needed in bundle.needed.items():
-        missing = [s for s in needed if s not in runtime.GLIBC_SONAMES and s not in bundled]
+        missing = [s for s in needed if s not in runtime.SYSTEM_SONAMES and s not in bundled]
         assert missing == [], name
     assert set(bundle.preload) <= set(bundle.entries)
 
@@ -150,12 +150,14 @@ def test_required_glibc_agrees_with_objdump(built):
 def test_bridge_lines_name_the_bundled_files(built):
     _, bundle = built
     lines = dict(line.split(" ", 1) for line in bundle.bridge_lines()
-                 if not line.startswith(("python_path", "python_preload")))
+                 if not line.startswith("python_path"))
+    assert lines["runtime"] == "bundled"
     assert f"resources/{lines['python_library']}" == bundle.layout.library in bundle.entries
-    assert lines["python_version"] == f"{sys.version_info.major}.{sys.version_info.minor}"
+    assert set(bundle.preload) <= {n for n in bundle.entries
+                                   if n.startswith(f"resources/{lines['library_path']}/")}
     for line in bundle.bridge_lines():
         key, path = line.split(" ", 1)
-        if key in ("python_home", "python_path", "python_preload"):
+        if key in ("python_home", "python_path", "library_path"):
             name = f"resources/{path}"
             assert name in bundle.entries or any(n.startswith(name + "/")
                                                  for n in bundle.entries), line

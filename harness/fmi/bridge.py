@@ -252,14 +252,17 @@ def build_with_bridge(script: Path, out: Path, *, tag: str,
             bridge_module = f"railride_bridge_{bridge_hash()}"
             entries.update(_package_entries(BRIDGE_DIR, f"resources/{bridge_module}"))
             if bundled:
-                from .runtime import bundle
+                from .runtime import runtime_entries
 
-                python, files = bundle(tmp / "runtime")
-                entries.update(files)
-                # the FMU runs by itself on this platform only
+                bundle = runtime_entries()
+                python = bundle.bridge_lines()
+                # the runtime's own pythonfmu (compiled) replaces the copy of pythonfmu's
+                # builder, and the FMU runs by itself on this platform only
                 entries = {name: data for name, data in entries.items()
-                           if not name.startswith("binaries/") or
-                           name.startswith(f"binaries/{PLATFORM}/")}
+                           if not name.startswith("resources/pythonfmu/") and
+                           (not name.startswith("binaries/") or
+                            name.startswith(f"binaries/{PLATFORM}/"))}
+                entries.update(bundle.entries)
             else:
                 python = machine_config()
             entries["resources/bridge.txt"] = bridge_config(

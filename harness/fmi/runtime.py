@@ -19,10 +19,11 @@ the bridge over every code path the FMU has. :func:`runtime_entries` then bundle
   pythonfmu), the modules imported as sourceless ``.pyc``, every extension module in the
   folders of the imported packages but the test modules (:data:`TEST_EXTENSIONS`), and the
   libraries they need (``numpy.libs/``);
-- every other non-glibc library a bundled ELF file needs (``DT_NEEDED``), under ``lib/``, to
-  be preloaded by the launcher (:attr:`Runtime.preload`) since no ``RUNPATH`` points there.
+- every other non-glibc library a bundled ELF file needs (``DT_NEEDED``), under ``lib/``,
+  found through ``LD_LIBRARY_PATH`` (:attr:`Runtime.preload`) since no ``RUNPATH`` points
+  there.
 
-glibc's own libraries (:data:`GLIBC_SONAMES`) come from the machine; :func:`required_glibc`
+glibc's own libraries and GCC's C++ runtime (:data:`SYSTEM_SONAMES`) come from the machine; :func:`required_glibc`
 reads which version the bundled files need.
 
 The build adds the runtime to the FMU's entries and writes :meth:`Runtime.bridge_lines`
@@ -57,9 +58,8 @@ from pathlib import Path
 
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 PROBE_SCRIPT = Path(__file__).resolve().with_name("runtime_probe.py")
-#: modules the bridge's server loop imports besides the model's (the lead extends this list)
-SERVER_MODULES = ("os", "sys", "struct", "mmap", "socket", "select", "traceback", "signal",
-                  "errno", "math", "importlib")
+#: the bridge's server loop, imported by the probe with everything it imports
+SERVER_MODULES = ("railride_bridge.server",)
 #: standard-library packages bundled whole: codecs are looked up by name at run time
 #: (``str.encode("latin-1")``, a host's locale), so the probe cannot see which are needed
 WHOLE_STDLIB_PACKAGES = ("encodings",)
@@ -69,6 +69,10 @@ TEST_EXTENSIONS = re.compile(r"(_tests?|^_simd)$")
 GLIBC_SONAMES = frozenset({"libc.so.6", "libm.so.6", "libdl.so.2", "libpthread.so.0",
                            "librt.so.1", "libutil.so.1", "libresolv.so.2", "libanl.so.1",
                            "libmvec.so.1", "ld-linux-x86-64.so.2", "ld-linux-aarch64.so.1"})
+#: GCC's C++ runtime, also taken from the machine (every Linux with apt or dnf has it, since
+#: they are C++ programs): bundled, this machine's libstdc++ would set the oldest glibc the FMU
+#: runs with to its own (2.36 on Debian 12, for arc4random) instead of libpython's (2.35)
+SYSTEM_SONAMES = GLIBC_SONAMES | {"libstdc++.so.6", "libgcc_s.so.1"}
 _EXTENSION = re.compile(r"\.(cpython-[^.]*\.)?so$|\.so\.[0-9.]+$")
 
 
@@ -144,8 +148,9 @@ class Runtime:
 
     layout: Layout
     entries: dict[str, bytes]
-    #: entry names of the bundled non-glibc libraries the launcher dlopens (RTLD_GLOBAL)
-    #: before libpython, dependencies first
+    #: entry names of the bundled non-glibc libraries under ``lib/``, which no ``RUNPATH``
+    #: points to: the runtime's loader finds them through ``LD_LIBRARY_PATH`` (bridge.txt's
+    #: ``library_path``); dependencies first, the order a launcher would preload them in
     preload: tuple[str, ...]
     #: entry name -> DT_NEEDED of every bundled ELF file
     needed: dict[str, tuple[str, ...]]
@@ -153,18 +158,14 @@ class Runtime:
     sources: dict[str, Path] = field(repr=False)
 
     def bridge_lines(self) -> list[str]:
-        """The ``bridge.txt`` lines that say where the runtime is, relative to ``resources/``.
-
-        ``python_preload`` lines come in the order the launcher must ``dlopen`` them
-        (``RTLD_NOW | RTLD_GLOBAL``), before libpython: a module needing one then finds it
-        loaded, by its soname.
-        """
+        """The ``bridge.txt`` lines that say where the runtime is, relative to ``resources/``:
+        libpython, its home, the module search path and the library path (:attr:`preload`)."""
         layout = self.layout
-        return [f"python_library {layout.relative(layout.library)}",
-                f"python_version {layout.version[0]}.{layout.version[1]}",
+        return ["runtime bundled",
+                f"python_library {layout.relative(layout.library)}",
                 f"python_home {layout.relative(layout.root)}",
                 *(f"python_path {layout.relative(p)}" for p in layout.module_search_paths),
-                *(f"python_preload {layout.relative(p)}" for p in self.preload)]
+                f"library_path {layout.relative(layout.lib)}"]
 
     def sizes(self) -> dict[str, tuple[int, int]]:
         """Part -> (bytes, bytes deflated as the FMU's zip does it: level 6), largest first.
@@ -457,7 +458,7 @@ def _bundle_needed(entries: dict[str, bytes], sources: dict[str, Path], layout: 
         folders = (*local(elf.rpath), *inherited) if not elf.runpath else local(elf.runpath)
         needed[name] = elf.needed
         for soname in elf.needed:
-            if soname in GLIBC_SONAMES:
+            if soname in SYSTEM_SONAMES:
                 continue
             beside = next((f / soname for f in folders if (f / soname).is_file()), None)
             if beside is not None:

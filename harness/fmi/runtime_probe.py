@@ -6,7 +6,7 @@ site, no user or environment settings), and a module for the FMU's own interpret
 reports is what the model and the bridge import, not what the probe does.
 
 :func:`workload` drives the pythonfmu slave ``railride_model.fmi.RailVehicle`` through
-``railride_bridge.Bridge`` (the Python half of the native bridge) over every code path the
+``railride_bridge.bridge.Bridge`` (the Python half of the native bridge) over every code path the
 FMU has: default parameters, every internal track spectrum, the external track, the flexible
 carbody with Maxwell dampers, a bad parameter (its ``ParameterError`` message) and an
 unexpected exception (its formatted traceback), ``get_state``/``set_state``, ``reset``, and
@@ -104,7 +104,7 @@ def _messages(bridge):
 def workload():
     """Run every code path of the FMU; ``{run name: [[output of each step]...]}``."""
     import numpy as np
-    from railride_bridge import Bridge
+    from railride_bridge.bridge import Bridge
 
     outputs = {}
     for name, changes in SCENARIOS:
