@@ -29,6 +29,8 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <gnu/libc-version.h>
+
 #include "bridge.h"
 #include "fmi2Functions.h"
 
@@ -47,6 +49,7 @@ typedef struct {
     char *python_path[BRIDGE_MAX_PATHS];
     int n_python_path;
     char *library_path;   /* LD_LIBRARY_PATH of the runtime ("" for none) */
+    char *glibc;          /* the oldest C library the runtime runs with, e.g. "2.35" */
     char *bridge_module;  /* the Python half of the bridge */
     char *slave_module;   /* the pythonfmu slave script */
     char *slave_class;
@@ -172,6 +175,7 @@ static char *resolve(const char *resources, char *value) {
 
 static void free_config(bridge_config *c) {
     free(c->runtime), free(c->python_library), free(c->python_home), free(c->library_path);
+    free(c->glibc);
     free(c->bridge_module), free(c->slave_module), free(c->slave_class), free(c->guid);
     for (int i = 0; i < c->n_python_path; i++) free(c->python_path[i]);
     memset(c, 0, sizeof *c);
@@ -196,6 +200,7 @@ static int read_config(const char *resources, bridge_config *c, char *error, siz
         else if (!strcmp(line, "python_library")) slot = &c->python_library;
         else if (!strcmp(line, "python_home")) slot = &c->python_home;
         else if (!strcmp(line, "library_path")) slot = &c->library_path;
+        else if (!strcmp(line, "glibc")) slot = &c->glibc;
         else if (!strcmp(line, "bridge_module")) slot = &c->bridge_module;
         else if (!strcmp(line, "slave_module")) slot = &c->slave_module;
         else if (!strcmp(line, "slave_class")) slot = &c->slave_class;
@@ -602,6 +607,17 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     if (!resources || read_config(resources, &config, error, sizeof error)) {
         say(functions, instanceName, fmi2Error, "fmi2Instantiate: %s",
             resources ? error : "out of memory");
+        free(resources);
+        return NULL;
+    }
+    int major = 0, minor = 0, need_major = 0, need_minor = 0;
+    if (config.glibc && sscanf(config.glibc, "%d.%d", &need_major, &need_minor) == 2 &&
+        sscanf(gnu_get_libc_version(), "%d.%d", &major, &minor) == 2 &&
+        (major < need_major || (major == need_major && minor < need_minor))) {
+        say(functions, instanceName, fmi2Error, "fmi2Instantiate: this machine's C library is "
+            "glibc %s; the FMU's runtime needs glibc %s or newer (run it on a newer Linux, or "
+            "build the FMU on this one)", gnu_get_libc_version(), config.glibc);
+        free_config(&config);
         free(resources);
         return NULL;
     }

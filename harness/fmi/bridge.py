@@ -252,10 +252,12 @@ def build_with_bridge(script: Path, out: Path, *, tag: str,
             bridge_module = f"railride_bridge_{bridge_hash()}"
             entries.update(_package_entries(BRIDGE_DIR, f"resources/{bridge_module}"))
             if bundled:
-                from .runtime import runtime_entries
+                from .runtime import required_glibc, runtime_entries
 
                 bundle = runtime_entries()
-                python = bundle.bridge_lines()
+                glibc = required_glibc({**{n: bundle.sources[n] for n in bundle.needed},
+                                        **{p.name: p for p in binaries}}).minimum
+                python = [*bundle.bridge_lines(), f"glibc {glibc[0]}.{glibc[1]}"]
                 # the runtime's own pythonfmu (compiled) replaces the copy of pythonfmu's
                 # builder, and the FMU runs by itself on this platform only
                 entries = {name: data for name, data in entries.items()
