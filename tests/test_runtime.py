@@ -104,7 +104,7 @@ def test_runtime_runs_the_model_without_the_building_python(built, tmp_path):
     # everything came from the FMU's folder
     assert [f for f in report["files"] if f and not f.startswith(str(fmu))] == []
     assert [f for f in report["maps"] if ".so" in f and not f.startswith(str(fmu))
-            and Path(f).name not in runtime.SYSTEM_SONAMES] == []
+            and runtime.read_elf(f).soname not in runtime.SYSTEM_SONAMES] == []
     outputs = report["outputs"]
     assert set(outputs) == set(found.outputs) >= {name for name, _ in SCENARIOS}
     for name, expected in found.outputs.items():
