@@ -102,11 +102,12 @@ def test_same_seed_same_track_different_seed_differs():
 
 @pytest.mark.parametrize("spectrum", [A_GOOD, FraClass(6), FraClass(1)])
 def test_shaping_filter_samples_equal_the_step_by_step_recursion(spectrum):
-    """The filter runs per pole in Phi's eigenvectors, a block at a time; the samples are those
-    of x_{i+1} = Phi x_i + w_i taken one at a time on the same noise (the oracle below) over
-    4 km. Rounding differs (another basis and order): measured 5e-14 of the RMS for FRA,
-    whose level is a random walk that keeps rounding; 1e-12 bounds it, while a wrong pole,
-    basis or block boundary would be off by order one."""
+    """The filter runs as a block recursion (BlockRecursion on the 2-state filter); the samples
+    are those of x_{i+1} = Phi x_i + w_i taken one at a time on the same noise (the oracle
+    below) over 4 km. Rounding differs (the same sums in another order): measured 1.9e-14 of
+    the level's RMS for ORE B176 (pole 0.9995) and 3.9e-14 for FRA, whose level is a random
+    walk that keeps rounding, 4.5e-15 for the slopes; 1e-12 bounds it, while a wrong
+    transition or block boundary would be off by order one."""
     import railride_model.track as track
 
     source = TrackGenerator(spectrum, 5)._source

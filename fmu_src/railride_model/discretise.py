@@ -34,8 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
+from .linalg import expm
 from .vehicle import N_AXLES, StateSpace
 
 HOLDS = ("hermite", "zoh")

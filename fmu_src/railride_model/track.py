@@ -59,8 +59,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cholesky, expm, solve_continuous_lyapunov
-from scipy.signal import lfilter
+from numpy.linalg import cholesky
+
+from .linalg import expm, solve_continuous_lyapunov
+from .recursion import BlockRecursion
 
 OMEGA_C = 0.8246  # [rad/m]
 OMEGA_R = 0.0206  # [rad/m]
@@ -378,10 +380,12 @@ def temporal_psd(f_hz, speed, spectrum, normalisation: str = "one-sided"):
 class _GaussMarkov:
     """Exact samples of a second-order shaping filter's state [level, slope] on the grid.
 
-    The recursion ``x_{i+1} = Phi x_i + w_i`` runs in the eigenvectors of Phi, one
-    first-order filter (:func:`scipy.signal.lfilter`) per pole, a block at a time: the
-    shaping filters have two distinct real poles, so the basis is well conditioned, and the
-    samples equal those of the step-by-step recursion to about 1e-13 of their RMS.
+    The recursion ``x_{i+1} = Phi x_i + w_i`` runs a block at a time
+    (:class:`~.recursion.BlockRecursion`, in the state's own coordinates): the samples equal
+    those of the step-by-step recursion to rounding, 2e-14 of the level's RMS over 4 km for
+    ORE B176 (pole 0.9995); for FRA, whose pole at 1 makes the level a random walk, the
+    rounding grows along the track as the step-by-step recursion's own does (4e-14 over 4 km;
+    tests/test_track.py, tests/test_linalg.py).
     """
 
     def __init__(self, F: np.ndarray, G: np.ndarray, grid_spacing: float):
@@ -389,11 +393,7 @@ class _GaussMarkov:
         # Van Loan: exp([[-F, G G^T], [0, F^T]] ds) gives Phi and the noise covariance Q
         vl = expm(np.block([[-F, G @ G.T], [np.zeros((2, 2)), F.T]]) * grid_spacing)
         self._phi = vl[2:, 2:].T
-        self._poles, self._modes = np.linalg.eig(self._phi)
-        if np.iscomplexobj(self._poles) or np.linalg.cond(self._modes) > 1e6:
-            raise ValueError(f"the shaping filter needs two distinct real poles; Phi has "
-                             f"eigenvalues {self._poles}")
-        self._to_modes = np.linalg.inv(self._modes)
+        self._recursion = BlockRecursion(self._phi)
         q = self._phi @ vl[:2, 2:]
         self._chol_q = _cholesky_psd((q + q.T) / 2)
         if F[1, 0] == 0.0:
@@ -410,14 +410,10 @@ class _GaussMarkov:
     def next_block(self, rng: np.random.Generator) -> np.ndarray:
         """The next ``block`` samples of [level, slope], (block, 2) [m, m/m]."""
         noise = rng.standard_normal((_BLOCK, 2)) @ self._chol_q.T
-        forcing = noise @ self._to_modes.T
-        start = self._to_modes @ self._state
-        # modal states after each sample: z_{i+1} = p z_i + u_i, with z_0 = start
-        after = np.column_stack([
-            lfilter([1.0], [1.0, -p], forcing[:, m], zi=[p * start[m]])[0]
-            for m, p in enumerate(self._poles)])
-        self._state = self._modes @ after[-1]
-        return np.vstack([start, after[:-1]]) @ self._modes.T
+        after = self._recursion(self._state, noise)   # x_1 .. x_N from x_0
+        samples = np.vstack([self._state, after[:-1]])
+        self._state = after[-1]
+        return samples
 
 
 class _Fir:
@@ -555,5 +551,5 @@ def _cholesky_psd(m: np.ndarray) -> np.ndarray:
     keep = np.diag(m) > 0
     out = np.zeros_like(m)
     if keep.any():
-        out[np.ix_(keep, keep)] = cholesky(m[np.ix_(keep, keep)], lower=True)
+        out[np.ix_(keep, keep)] = cholesky(m[np.ix_(keep, keep)])
     return out
