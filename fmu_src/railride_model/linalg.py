@@ -17,8 +17,8 @@ import numpy as np
 #: the same scaling (a smaller theta_13 costs at most one more squaring)
 _THETA = {3: 1.495585217958292e-2, 5: 2.539398330063230e-1, 7: 9.504178996162932e-1,
           9: 2.097847961257068e0, 13: 4.25}
-#: coefficients b_0 .. b_m of the diagonal Pade approximants p_m(A) (Higham 2005, eq. 2.2 and
-#: Table 2.2): r_m = p_m(A) / p_m(-A)
+#: coefficients b_0 .. b_m of the diagonal Pade approximants p_m(A) (Higham 2005, Section 2):
+#: r_m(A) = p_m(-A)^-1 p_m(A)
 _PADE = {
     3: (120.0, 60.0, 12.0, 1.0),
     5: (30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0),
@@ -30,7 +30,7 @@ _PADE = {
          40840800.0, 960960.0, 16380.0, 182.0, 1.0),
 }
 #: 1 / |c_(2m+1)|, the leading coefficient of the backward error series of r_m (Higham 2005,
-#: eq. 2.6; Al-Mohy & Higham 2009, eq. 5.1)
+#: Section 2; Al-Mohy & Higham 2009, Section 5)
 _C_RECIPROCAL = {3: 100800.0, 5: 10059033600.0, 7: 4487938430976000.0,
                  9: 5914384781877411840000.0, 13: 113250775606021113483283660800000000.0}
 _UNIT_ROUNDOFF = 2.0**-53
@@ -44,7 +44,7 @@ def _norm1(a: np.ndarray) -> float:
 def _ell(abs_a: np.ndarray, norm_a: float, m: int) -> int:
     """Extra squarings that keep the Pade truncation error of order m at the unit roundoff.
 
-    Al-Mohy & Higham (2009), eq. (5.1) and Algorithm 6.1's ell(A, m): from the exact 1-norm of
+    Al-Mohy & Higham (2009), Section 5 and Algorithm 6.1's ell(A, m): from the exact 1-norm of
     ``|A|^(2m+1)`` (one row vector through |A|, 2m+1 times: the 1-norm of a non-negative
     matrix is ``max(1^T B)``), where the overestimate of the backward error by
     ``||A||`` is large for a non-normal A.
@@ -95,7 +95,8 @@ def expm(a) -> np.ndarray:
     ``||exp(A)||_1``, and the squarings at most ``s`` times that for a non-normal A. Measured
     against scipy.linalg.expm on the model's matrices at steps of 0.5 to 10 ms
     (tests/test_linalg.py): within 1.2e-15 of the largest entry, and the simulator's outputs
-    within 1.4e-12 of their RMS (mostly scipy's own rounding: :func:`_solve_pade`).
+    within 6.6e-13 of their RMS in the FMU's cases (1.4e-12 for the flexible car with Maxwell
+    dampers on FRA track), mostly scipy's own rounding (:func:`_solve_pade`).
 
     Parameters
     ----------
@@ -144,10 +145,11 @@ def _solve_pade(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     where Phi = I + O(h A) and the quasi-static response hangs on Phi - I: the identity is
     added exactly, so that ``2 q^-1 U`` (= Phi - I and the Gamma blocks) is accurate relative
     to itself, and q^-1 comes from the LU factors of q^T (partial pivoting over the columns
-    of q), as scipy's LAPACK calls on its row-major array do. Measured on the simulator's
-    outputs against a 34-digit exponential (Maxwell dampers, 2 ms steps): 5.7e-14 of their
-    RMS this way and 6.1e-13 with scipy, against 3e-12 for ``p q^-1`` solved from the right
-    and 4.6e-11 for ``I + 2 solve(q, U)``.
+    of q), as scipy's LAPACK calls on its row-major array do. Measured once on the
+    simulator's outputs against the discretisation by a 34-digit exponential (mpmath; the
+    Maxwell car over the run of tests/test_linalg.py): 5.7e-14 of their RMS this way and
+    6.1e-13 with scipy, against 3e-12 for ``p q^-1`` solved from the right and 4.6e-11 for
+    ``I + 2 solve(q, U)`` (3e-9 from scipy for ``solve(q, p)``).
     """
     return np.eye(len(u)) + 2 * (np.linalg.inv((v - u).T).T @ u)
 
