@@ -22,11 +22,15 @@ FMI_FATAL = 4
 
 
 def _children() -> set[int]:
-    """The process ids of this process's children."""
+    """The process ids of this process's children (from each process's stat: its parent)."""
     pids = set()
-    for task in Path(f"/proc/{os.getpid()}/task").iterdir():
-        text = (task / "children").read_text().split()
-        pids.update(int(p) for p in text)
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the process ended meanwhile
+            continue
+        if fields[0] != "Z" and int(fields[1]) == os.getpid():
+            pids.add(int(stat.parent.name))
     return pids
 
 

@@ -10,7 +10,6 @@
  * and bridge.h for the protocol.
  */
 #define _GNU_SOURCE
-#include <dlfcn.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -33,9 +32,6 @@
 
 #include "bridge.h"
 #include "fmi2Functions.h"
-
-/* the oldest symbol versions: the library loads wherever the C library is from 2.17 on */
-__asm__(".symver dladdr,dladdr@GLIBC_2.2.5");
 
 /* tells a process that a mapped FMU binary is this bridge, not pythonfmu's (railride.fmi) */
 FMI2_Export const char railride_fmi_bridge[] = "railride FMI bridge";
@@ -146,12 +142,27 @@ static char *uri_to_path(const char *uri) {
     return path;
 }
 
-/* this library's own path, e.g. .../binaries/linux64/Model.so */
+/* this library's own path, e.g. .../binaries/linux64/Model.so: the mapping of this function in
+   /proc/self/maps (dladdr would tie the library to the C library's version of libdl) */
 static int own_path(char *out, size_t size) {
-    Dl_info info;
-    if (!dladdr((void *)&uri_to_path, &info) || !info.dli_fname) return -1;
-    if (!realpath(info.dli_fname, out)) snprintf(out, size, "%s", info.dli_fname);
-    return 0;
+    uintptr_t here = (uintptr_t)&uri_to_path;
+    char line[8192];
+    int found = -1;
+    FILE *maps = fopen("/proc/self/maps", "r");
+    if (!maps) return -1;
+    while (found && fgets(line, sizeof line, maps)) {
+        unsigned long low, high;
+        int at = 0;
+        if (sscanf(line, "%lx-%lx %*s %*s %*s %*s %n", &low, &high, &at) < 2 || !at) continue;
+        if (here < low || here >= high || line[at] != '/') continue;
+        line[strcspn(line, "\n")] = '\0';
+        char *deleted = strstr(line + at, " (deleted)");
+        if (deleted) *deleted = '\0';
+        if (!realpath(line + at, out)) snprintf(out, size, "%s", line + at);
+        found = 0;
+    }
+    fclose(maps);
+    return found;
 }
 
 static char *dup_line(const char *line) {
@@ -588,7 +599,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     char binary[4096];
     if (own_path(binary, sizeof binary)) {
         say(functions, instanceName, fmi2Error, "fmi2Instantiate: cannot find the FMU's own "
-            "binary (dladdr failed)");
+            "binary in /proc/self/maps");
         return NULL;
     }
     char *resources = uri_to_path(fmuResourceLocation);

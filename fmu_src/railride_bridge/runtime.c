@@ -27,11 +27,6 @@
 /* PyStatus_Exception is a function of the library, which this program does not link */
 #define FAILED(status) ((status)._type != 0)
 
-/* the oldest symbol versions, as in loader.c */
-__asm__(".symver dlopen,dlopen@GLIBC_2.2.5");
-__asm__(".symver dlsym,dlsym@GLIBC_2.2.5");
-__asm__(".symver dlerror,dlerror@GLIBC_2.2.5");
-
 static void put(unsigned char *buf, size_t *at, const void *data, size_t n) {
     memcpy(buf + *at, data, n);
     *at += n;

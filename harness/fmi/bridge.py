@@ -44,6 +44,11 @@ BRIDGE_SOURCES = ("__init__.py", "bridge.py", "server.py", "bridge.h", "loader.c
 RUNTIMES = ("bundled", "machine")
 PLATFORM = "linux64"
 _CFLAGS = ("-O2", "-fvisibility=hidden", "-std=gnu11", "-Wall")
+#: the bridge's binaries by the suffix of their name: (source, flags, whether it includes
+#: Python.h, libraries); the runtime includes Python.h for PyConfig's layout and loads
+#: libpython with dlopen, so neither binary links Python
+_TARGETS = {".so": ("loader.c", ("-shared", "-fPIC"), False, ()),
+            "_runtime": ("runtime.c", ("-fPIE", "-pie"), True, ("-ldl",))}
 _GUID_NAMESPACE = uuid.uuid5(uuid.NAMESPACE_URL, "railride FMU")
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -60,7 +65,7 @@ def bridge_hash() -> str:
     digest = hashlib.sha256()
     for name in BRIDGE_SOURCES:
         digest.update(name.encode() + b"\0" + (BRIDGE_DIR / name).read_bytes() + b"\0")
-    digest.update(" ".join(_CFLAGS).encode())
+    digest.update(repr((_CFLAGS, _TARGETS)).encode())
     return digest.hexdigest()[:12]
 
 
@@ -87,12 +92,10 @@ def _compile(compiler: str, out_dir: Path, model_identifier: str) -> list[Path]:
     with tempfile.TemporaryDirectory(prefix="railride_bridge_") as tmp:
         for name in BRIDGE_SOURCES[3:]:
             shutil.copy(BRIDGE_DIR / name, Path(tmp) / name)
-        targets = [(f"{model_identifier}.so", "loader.c", ["-shared", "-fPIC"], [], ["-ldl"]),
-                   # the runtime includes Python.h for PyConfig's layout, and loads libpython
-                   (f"{model_identifier}_runtime", "runtime.c", ["-fPIE", "-pie"],
-                    [f"-I{include}"], ["-ldl"])]
         built = []
-        for target, source, kind, includes, libs in targets:
+        for suffix, (source, kind, python_headers, libs) in _TARGETS.items():
+            target = model_identifier + suffix
+            includes = [f"-I{include}"] if python_headers else []
             # relative names in a scratch folder: no path of this machine ends up in the binary
             command = [*compiler.split(), *_CFLAGS, *kind, f"-frandom-seed={target}",
                        f"-I{_fmi_headers()}", *includes, "-o", target, source, *libs]

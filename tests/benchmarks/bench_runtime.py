@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[2]
 # import the model and the bridge, instantiate the slave: what fmi2Instantiate makes Python do
 _START = """import time
 start = time.perf_counter()
-from railride_bridge import Bridge
+from railride_bridge.bridge import Bridge
 Bridge("railride_model.fmi", "RailVehicle", "bench", "", False, False, "bench")
 print(time.perf_counter() - start)
 """
