@@ -2,8 +2,11 @@
  *
  * usage: rail_host UNZIPPED_FMU_DIR GUID COMMAND...
  *
- * The FMU is instantiated first (debug logging off unless the first command is "logging=on"),
- * then the commands run in order:
+ * The FMU is instantiated first, then the commands run in order. Options before the commands:
+ *   logging=on           debug logging on (off without it)
+ *   null-ok              an fmi2Instantiate that returns NULL prints "fmi2Instantiate NULL" on
+ *                        stdout and the host exits 0, as a host that handles the failure does
+ * Commands:
  *   init                 fmi2SetupExperiment(start 0), fmi2EnterInitializationMode,
  *                        fmi2ExitInitializationMode
  *   setup | enter | exit-init   one of these three
@@ -16,7 +19,7 @@
  * Every call prints "NAME STATUS" (the FMI status number) on stdout; the logger prints
  * "[STATUS CATEGORY] MESSAGE" on stderr. The exit code is 0 after the last command (whether
  * or not "free" was among them: a host may exit without freeing), 1 if a run failed or the
- * FMU could not be instantiated, 2 for bad usage.
+ * FMU could not be instantiated (0 with null-ok), 2 for bad usage.
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -75,15 +78,23 @@ int main(int argc, char **argv) {
     LOAD(fmi2Terminate);
     LOAD(fmi2FreeInstance);
 
-    int first = 3;
+    int first = 3, null_ok = 0;
     fmi2Boolean logging = fmi2False;
-    if (argc > 3 && strcmp(argv[3], "logging=on") == 0) logging = fmi2True, first = 4;
+    for (; first < argc; first++) {
+        if (!strcmp(argv[first], "logging=on"))
+            logging = fmi2True;
+        else if (!strcmp(argv[first], "null-ok"))
+            null_ok = 1;
+        else
+            break;
+    }
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     fmi2Component c = fmi2Instantiate("car", fmi2CoSimulation, argv[2], uri, &callbacks,
                                       fmi2False, logging);
     if (!c) {
         fprintf(stderr, "fmi2Instantiate failed\n");
-        return 1;
+        if (null_ok) printf("fmi2Instantiate NULL\n");
+        return null_ok ? 0 : 1;
     }
     double now = 0.0;
     for (int a = first; a < argc; a++) {
