@@ -110,8 +110,8 @@ def namespace_command(argv: list[str], *, root: Path | None = None,
     if root is not None:
         script += [f"mount --rbind /proc {root}/proc", f"mount --rbind /dev {root}/dev",
                    f'exec chroot {root} /usr/bin/env -i PATH={PATH} "$@"']
-    else:
-        script += ['exec /usr/bin/env -i "$@"']
+    else:                               # from /: a working folder a tmpfs hides stays open
+        script += ["cd /", 'exec /usr/bin/env -i "$@"']
     return ["unshare", "-m", "--propagation", "private", "sh", "-c", "\n".join(script), "sh",
             *argv]
 
