@@ -141,10 +141,11 @@ def reference(fmu) -> Reference:
         if event == "call" and not frame.f_code.co_filename.startswith(ours):
             calls.add(f"{frame.f_code.co_filename}:{frame.f_code.co_name}")
 
-    rows = []
+    rows = [stepper.step(0, H)]
+    spawned |= descendants() - before   # a runtime started at the first step
     sys.setprofile(profile)
     try:
-        for k in range(N):
+        for k in range(1, N):
             rows.append(stepper.step(k, H))
     finally:
         sys.setprofile(None)
@@ -331,6 +332,8 @@ def trixie_host(place: Place, fmu: Fmu, instances_start: list[dict], **options) 
             "instances": [{"dir": f"{place.inner}/RailVehicle", **i} for i in instances_start]}
     proc = place.run(f"{roots.VENV}/bin/python", f"{place.inner}/fmpy_steps.py", json.dumps(spec))
     assert proc.returncode == 0, proc.stderr[-3000:]
+    # the report and nothing else: the FMU writes nothing on its host's stdout
+    assert len(proc.stdout.splitlines()) == 1, proc.stdout[:3000]
     report = json.loads(proc.stdout)
     assert report["python"].startswith("3.13.")
     return report
@@ -401,6 +404,7 @@ def test_next_to_a_pythonfmu_fmu(fmu, reference, tmp_path):
     proc = subprocess.run([sys.executable, str(HERE / "fmpy_steps.py"), json.dumps(spec)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert len(proc.stdout.splitlines()) == 1, proc.stdout[:3000]
     stub_rows, rows = json.loads(proc.stdout)["rows"]
     assert len(stub_rows) == N and not np.any(stub_rows)  # the no-op stub's outputs: zeros
     assert_close(rows, reference.rows, SAME)
@@ -461,10 +465,9 @@ def test_older_glibc(place, fmu, reference):
     exe, unzipped = place.install(fmu, place.work / "rail_host.bullseye")
     proc = place.run(exe, unzipped, fmu.guid, "null-ok", *run_commands(fmu))
     message = either_runs_or_refuses(proc, fmu, reference, ACROSS)
-    if message is not None:
-        needed = [tuple(map(int, v.split("."))) for v in
-                  re.findall(r"(?i)glibc[ _-]?(?:version )?(2\.\d+)", message)]
-        assert any(v > (2, 31) for v in needed), message
+    if message is not None:             # "glibc", and a version the root does not have
+        assert "glibc" in message.lower(), message
+        assert any(int(minor) > 31 for minor in re.findall(r"\b2\.(\d+)\b", message)), message
 
 
 def truncate_libpython(unzipped: Path) -> None:
