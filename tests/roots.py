@@ -61,6 +61,9 @@ class Unavailable(Exception):
     """A root cannot be built here; the message says what is missing."""
 
 
+_failed: dict[str, Unavailable] = {}    # builds that failed in this process: not tried again
+
+
 def path(name: str) -> Path:
     return CACHE / name
 
@@ -109,19 +112,19 @@ def namespace_command(argv: list[str], *, root: Path | None = None,
     script = ["set -e", *mounts]
     if root is not None:
         script += [f"mount --rbind /proc {root}/proc", f"mount --rbind /dev {root}/dev",
-                   f'exec chroot {root} /usr/bin/env -i PATH={PATH} "$@"']
+                   f'exec chroot {root} /usr/bin/env -i "$@"']
     else:                               # from /: a working folder a tmpfs hides stays open
         script += ["cd /", 'exec /usr/bin/env -i "$@"']
     return ["unshare", "-m", "--propagation", "private", "sh", "-c", "\n".join(script), "sh",
             *argv]
 
 
-def run_in(root: Path, argv: list[str], *, env: dict[str, str] = {}, timeout: float = 600,
-           check: bool = False) -> subprocess.CompletedProcess:
-    """argv in ``root`` (env -i, then ``env``), output captured as text."""
-    settings = [f"{k}={v}" for k, v in env.items()]
+def run_in(root: Path, argv: list[str], *, env: dict[str, str] = {},
+           timeout: float = 600) -> subprocess.CompletedProcess:
+    """argv in ``root`` (env -i, then PATH and ``env``), output captured as text."""
+    settings = [f"{k}={v}" for k, v in {"PATH": PATH, **env}.items()]
     return subprocess.run(namespace_command(["/usr/bin/env", *settings, *argv], root=root),
-                          capture_output=True, text=True, timeout=timeout, check=check)
+                          capture_output=True, text=True, timeout=timeout)
 
 
 def ensure(name: str, *, build: bool = True, rebuild: bool = False) -> Path:
@@ -135,14 +138,20 @@ def ensure(name: str, *, build: bool = True, rebuild: bool = False) -> Path:
         state = "stale" if final.is_dir() else "not built"
         raise Unavailable(f"the {name} root is {state} (about {ROOTS[name].minutes:g} min to "
                           f"build): python -m tests.roots {name}, as root in the repository")
-    reason = cannot_build()
-    if reason:
-        raise Unavailable(reason)
-    CACHE.mkdir(parents=True, exist_ok=True)
-    with open(CACHE / f".{name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if rebuild or not cached(name):     # not built by whoever held the lock before us
-            _build(name, final)
+    if name in _failed:
+        raise _failed[name]
+    try:
+        reason = cannot_build()
+        if reason:
+            raise Unavailable(reason)
+        CACHE.mkdir(parents=True, exist_ok=True)
+        with open(CACHE / f".{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if rebuild or not cached(name):     # not built by whoever held the lock before us
+                _build(name, final)
+    except Unavailable as error:
+        _failed[name] = error
+        raise
     return final
 
 
@@ -188,7 +197,9 @@ def _venv(root: Path) -> None:
     ca = root / "etc" / "railride-host-ca.crt"
     shutil.copyfile(HOST_CA, ca)
     shutil.copyfile("/etc/resolv.conf", root / "etc" / "resolv.conf")
-    run_in(root, ["python3.13", "-m", "venv", VENV], check=True)
+    venv = run_in(root, ["python3.13", "-m", "venv", VENV])
+    if venv.returncode != 0:
+        raise Unavailable(f"python3.13 -m venv in the trixie root failed: {venv.stderr.strip()}")
     pip = run_in(root, [f"{VENV}/bin/pip", "install", "--no-cache-dir", "-q",
                         "--only-binary=:all:", *PYPI],
                  env={"PIP_CERT": "/" + str(ca.relative_to(root)), "HOME": "/root"})

@@ -287,10 +287,10 @@ def test_the_place_hides_the_building_python(place):
     assert here.stdout.split() == paths
     there = place.run("/bin/sh", "-c", PROBE, "sh", *paths)
     assert there.returncode == 0 and there.stdout == "", there.stdout + there.stderr
-    if place.name in ("bookworm", "bullseye"):     # and no Python at all there
-        found = place.run("/bin/sh", "-c",
-                          "command -v python3 python; ls /usr/lib | grep -i python")
-        assert found.stdout == "", found.stdout
+    if place.name in ("bookworm", "bullseye"):     # and no Python at all there (sh: found)
+        found = place.run("/usr/bin/env", f"PATH={roots.PATH}", "/bin/sh", "-c",
+                          "command -v sh python3 python; ls /usr/lib | grep -i python")
+        assert found.stdout.split() == ["/usr/bin/sh"], found.stdout + found.stderr
 
 
 @pytest.mark.slow
@@ -459,8 +459,9 @@ def test_older_glibc(place, fmu, reference):
     needs, and the master exits 0."""
     shutil.copy2(MASTER_SOURCE, place.work / "rail_host.c")
     shutil.copytree(HEADERS, place.work / "c-code")
-    built = place.run("gcc", *GCC, "-o", f"{place.inner}/rail_host.bullseye",
-                      f"{place.inner}/rail_host.c", f"-I{place.inner}/c-code", "-ldl")
+    built = place.run("/usr/bin/env", f"PATH={roots.PATH}", "gcc", *GCC,
+                      "-o", f"{place.inner}/rail_host.bullseye", f"{place.inner}/rail_host.c",
+                      f"-I{place.inner}/c-code", "-ldl")
     assert built.returncode == 0, built.stderr
     exe, unzipped = place.install(fmu, place.work / "rail_host.bullseye")
     proc = place.run(exe, unzipped, fmu.guid, "null-ok", *run_commands(fmu))
