@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import fcntl
 import os
+import shlex
 import shutil
 import socket
 import subprocess
@@ -111,8 +112,9 @@ def namespace_command(argv: list[str], *, root: Path | None = None,
     /proc and /dev bound) if given, in an empty environment (``env -i``) either way."""
     script = ["set -e", *mounts]
     if root is not None:
-        script += [f"mount --rbind /proc {root}/proc", f"mount --rbind /dev {root}/dev",
-                   f'exec chroot {root} /usr/bin/env -i "$@"']
+        r = shlex.quote(str(root))
+        script += [f"mount --rbind /proc {r}/proc", f"mount --rbind /dev {r}/dev",
+                   f'exec chroot {r} /usr/bin/env -i "$@"']
     else:                               # from /: a working folder a tmpfs hides stays open
         script += ["cd /", 'exec /usr/bin/env -i "$@"']
     return ["unshare", "-m", "--propagation", "private", "sh", "-c", "\n".join(script), "sh",

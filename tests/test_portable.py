@@ -26,6 +26,7 @@ import ctypes
 import json
 import os
 import re
+import shlex
 import shutil
 import site
 import subprocess
@@ -224,7 +225,8 @@ def place(request, tmp_path):
         hidden = building_python()
         assert not any(str(tmp_path).startswith(h + "/") for h in hidden)
         yield Place(name, tmp_path, str(tmp_path),
-                    mounts=[f"mount -t tmpfs -o size=1m railride-hidden {h}" for h in hidden])
+                    mounts=[f"mount -t tmpfs -o size=1m railride-hidden {shlex.quote(h)}"
+                            for h in hidden])
         return
     root = get_root(name)
     inner = f"/tmp/railride-test-{uuid.uuid4().hex[:12]}"
@@ -442,8 +444,8 @@ def test_noexec(fmu, master, reference, noexec):
     reason = roots.cannot_enter()
     if reason:
         pytest.skip(reason)
-    mounts = ["mount -t tmpfs railride-exec /mnt", f"cp {master} /mnt/rail_host",
-              *(m.format(fmu=fmu.unzipped) for m in NOEXEC[noexec])]
+    mounts = ["mount -t tmpfs railride-exec /mnt", f"cp {shlex.quote(str(master))} /mnt/rail_host",
+              *(m.format(fmu=shlex.quote(fmu.unzipped)) for m in NOEXEC[noexec])]
     proc = subprocess.run(roots.namespace_command(
         ["/mnt/rail_host", "/mnt/fmu", fmu.guid, "null-ok", *run_commands(fmu)], mounts=mounts),
         capture_output=True, text=True, timeout=300)
