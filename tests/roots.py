@@ -52,9 +52,11 @@ class Spec:
 
 
 ROOTS = {
-    "bookworm": Spec("bookworm", (), 1),           # measured: 44 s, 170 MB
-    "trixie": Spec("trixie", ("python3.13", "python3-venv"), 2),   # 92 s, 424 MB
-    "bullseye": Spec("bullseye", ("gcc", "libc6-dev"), 2),       # 97 s, 347 MB
+    # measured on the 2-core machine, twice: 44-74 s and 170 MB; 92-152 s and 424 MB (the venv
+    # 214 MB); 97-99 s and 347 MB
+    "bookworm": Spec("bookworm", (), 1.5),
+    "trixie": Spec("trixie", ("python3.13", "python3-venv"), 3),
+    "bullseye": Spec("bullseye", ("gcc", "libc6-dev"), 2),
 }
 
 
