@@ -53,7 +53,8 @@ GCC = ["-O1", "-Wall"]
 HEADERS = Path(fmpy.__file__).parent / "c-code"       # fmi2Functions.h
 # a line of the C master's FMI logger: "[STATUS CATEGORY] MESSAGE"
 LOGGER = re.compile(r"\[(\d) ([^\]]*)\] (.*)")
-NOT_BUILT = "cannot load the Python library the FMU was built with"
+#: what a machine-bound FMU says where its libpython is hidden: the runtime's dlopen fails
+NOT_BUILT = "the FMU's runtime cannot start: "
 
 
 def assert_close(rows, expected, rtol_rms: float) -> None:
@@ -91,18 +92,27 @@ class Fmu:
     refs: str                   # the outputs' value references, for the C master's run:
 
 
-@pytest.fixture(scope="module")
-def fmu(tmp_path_factory) -> Fmu:
-    from railride.fmi.build import build_fmu
-
-    # what `railride build-fmu` writes: no flags
-    folder = tmp_path_factory.mktemp("portable")
-    path = build_fmu(folder / "RailVehicle.fmu")
+def _fmu(path: Path, folder: Path) -> Fmu:
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     unzipped = str(extract(str(path), unzipdir=str(folder / "RailVehicle")))
     return Fmu(path, unzipped, md.guid, outputs, ",".join(str(vr[n]) for n in outputs))
+
+
+@pytest.fixture(scope="module")
+def fmu(built_fmu, tmp_path_factory) -> Fmu:
+    """What `railride build-fmu` writes: no flags."""
+    return _fmu(built_fmu, tmp_path_factory.mktemp("portable"))
+
+
+@pytest.fixture(scope="module")
+def machine_bound(tmp_path_factory) -> Fmu:
+    """What `railride build-fmu --machine-bound` writes."""
+    from railride.fmi.build import build_fmu
+
+    folder = tmp_path_factory.mktemp("machine_bound")
+    return _fmu(build_fmu(folder / "RailVehicle.fmu", runtime="machine"), folder)
 
 
 def descendants() -> set[int]:
@@ -297,16 +307,15 @@ def test_the_place_hides_the_building_python(place):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("place", ["namespace", "bookworm", "trixie"], indirect=True)
-def test_an_fmu_recording_the_building_python_fails_there(place, fmu, master):
-    """The FMU of today loads the libpython that resources/bridge.txt names: where the places
-    hide it, fmi2Instantiate fails. The self-contained FMU records no Python library."""
-    bridge = Path(fmu.unzipped) / "resources" / "bridge.txt"
-    if "python_library /" not in (bridge.read_text() if bridge.exists() else ""):
-        pytest.skip("the FMU records no Python library of the build machine "
-                    "(resources/bridge.txt): nothing the places could hide from it")
-    exe, unzipped = place.install(fmu, master)
-    proc = place.run(exe, unzipped, fmu.guid, "null-ok", *run_commands(fmu))
-    assert NOT_BUILT in check_refused(proc)
+def test_an_fmu_recording_the_building_python_fails_there(place, machine_bound, master):
+    """The machine-bound FMU loads the libpython that resources/bridge.txt names by its absolute
+    path: where the places hide it, fmi2Instantiate fails (the test of the places)."""
+    bridge = Path(machine_bound.unzipped) / "resources" / "bridge.txt"
+    assert "python_library /" in bridge.read_text()
+    exe, unzipped = place.install(machine_bound, master)
+    proc = place.run(exe, unzipped, machine_bound.guid, "null-ok", *run_commands(machine_bound))
+    message = check_refused(proc)
+    assert NOT_BUILT in message and "libpython" in message
 
 
 # -- the C master where the building Python is not ---------------------------------------------
