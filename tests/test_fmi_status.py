@@ -15,6 +15,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from test_fmu import H, Instance, plain_model
+from test_simulation import assert_ahead_equals_single
 
 ERROR = 3
 SPEED = 30.0  # [m/s], the speed of the reference runs
@@ -51,9 +52,16 @@ def fmu(built_fmu):
 
 
 @pytest.fixture(scope="module")
-def reference():
-    """The plain model's outputs of 20 steps at SPEED: what a usable instance still gives."""
-    return plain_model(SPEED, 20)[1]
+def reference(fmu):
+    """The FMU's outputs of 20 steps at SPEED without a refused call: what a usable instance
+    still gives, to the bit (the FMU's host takes every step with the same arithmetic; that it
+    is the plain model's is test_fmu.py's)."""
+    s = Slave(fmu, logging_on=False)
+    assert s.init(speed=SPEED) == 0
+    rows = s.run(20)
+    s.fmu.freeInstance()
+    assert_ahead_equals_single(rows, plain_model(SPEED, 20)[1])
+    return rows
 
 
 @pytest.fixture(params=[True, False], ids=["logging on", "logging off"])

@@ -9,6 +9,7 @@ from fmpy.validation import validate_fmu
 from fmpy import calloc, free
 
 from railride.fmi.build import embedded_hash, source_hash
+from railride_model.interface import simulator_from_values
 from railride_model.parameters import VehicleParameters
 from railride_model.simulation import AHEAD_STEPS, VehicleSimulator, make_track
 from test_simulation import assert_ahead_equals_single
@@ -50,6 +51,12 @@ class Instance:
             else:
                 s.setReal([self.vr[name]], [value])
         s.exitInitializationMode()
+
+    def defaults(self):
+        """Every parameter's start value, by FMI name (as the FMU's slave keeps them)."""
+        kinds = {"Real": float, "Integer": int, "Boolean": lambda v: v == "true"}
+        return {v.name: kinds[v.type](v.start) for v in self.md.modelVariables
+                if v.causality == "parameter"}
 
     def run(self, n, start=0):
         refs = [v.valueReference for v in self.outputs]
@@ -117,9 +124,10 @@ def test_fmpy_run_equals_plain_model(instance):
     fmu_rows = instance.run(N_STEPS)
     sim, plain_rows = plain_model(30.0, N_STEPS, seed=4, point_x=3.0)
     assert [v.name for v in instance.outputs] == [o.name for o in sim.outputs]
-    # the FMU runs the same code on the same inputs: identical to the last bit
-    np.testing.assert_array_equal(fmu_rows, plain_rows)
-    # and, serving its steps from blocks computed ahead, equal to single steps
+    # the FMU's host takes the steps in C with the model's own discretisation and track: the
+    # same numbers as the model's blocks and as its single steps, but for the order of the
+    # sums in each product (rounding, which the stable recursion does not grow)
+    assert_ahead_equals_single(fmu_rows, plain_rows)
     assert_ahead_equals_single(fmu_rows, plain_model(30.0, N_STEPS, 0, seed=4, point_x=3.0)[1])
 
 
@@ -131,6 +139,7 @@ def test_external_track_mode_and_actuator_inputs(instance):
     sim.initialise(0.0)
     refs = [v.valueReference for v in instance.outputs]
     rng = np.random.default_rng(0)
+    rows, expected = [], []
     for k in range(100):
         z, v, force = rng.normal(size=4) * 1e-3, rng.normal(size=4) * 1e-2, rng.normal(size=2) * 1e3
         s.setReal([vr[f"track.z_axle{j}_in"] for j in range(1, 5)], list(z))
@@ -140,7 +149,10 @@ def test_external_track_mode_and_actuator_inputs(instance):
         sim.set_track_inputs(z, v)
         sim.set_force(force)
         sim.step(k * H, H)
-        np.testing.assert_array_equal(s.getReal(refs), sim.output_values())
+        rows.append(s.getReal(refs))
+        expected.append(sim.output_values())
+    # the FMU's host steps the same discretisation in C: equal but for the order of the sums
+    assert_ahead_equals_single(np.array(rows), np.array(expected))
 
 
 def test_held_inputs_and_variable_steps_through_the_fmu_equal_single_steps(instance, rng):
@@ -168,6 +180,62 @@ def test_held_inputs_and_variable_steps_through_the_fmu_equal_single_steps(insta
             sim.step(t, h)
             expected.append(sim.output_values())
             t += h
+    assert_ahead_equals_single(np.array(rows), np.array(expected))
+
+
+@pytest.mark.parametrize("values", [
+    {},
+    {"track.spectrum": 1},
+    {"track.spectrum": 2},
+    {"carbody.bending_frequency": 8.0},
+    {"secondary.damper_series_stiffness": 5e6},
+    {"carbody.bending_frequency": 8.0, "secondary.damper_series_stiffness": 5e6,
+     "track.spectrum": 1},
+], ids=["ORE", "FRA", "TBT", "flexible", "Maxwell", "flexible Maxwell FRA"])
+def test_the_fmu_steps_equal_the_model_for_every_case(instance, rng, values):
+    """The host's C steps against the model's own single steps (numpy) on the internal track of
+    every spectrum, the flexible carbody and the Maxwell dampers: runs of equal steps longer
+    than a block (new blocks), actuator forces changing every step and held, step sizes that
+    change, and a state taken and restored in the middle of a block."""
+    instance.initialise(**values)
+    s, vr = instance.slave, instance.vr
+    sim = simulator_from_values({**instance.defaults(), **values})
+    sim.ahead_steps = 0
+    sim.initialise(0.0)
+    refs = [v.valueReference for v in instance.outputs]
+    f_refs = [vr["actuator.force_front"], vr["actuator.force_rear"]]
+    rows, expected, t = [], [], 0.0
+    for hold, h, count in ((1, H, 40), (2000, H, 2000), (1, H / 2, 30), (600, H / 2, 600),
+                           (1, H, 1)):
+        force = rng.normal(size=2) * 1e3
+        for k in range(count):
+            if k % hold == 0:
+                force = rng.normal(size=2) * 1e3
+                s.setReal(f_refs, list(force))
+                sim.set_force(force)
+            s.doStep(t, h)
+            sim.step(t, h)
+            rows.append(s.getReal(refs))
+            expected.append(sim.output_values())
+            t += h
+    state, saved = s.getFMUState(), sim.snapshot()
+    first = None
+    for run in range(2):
+        if run:
+            s.setFMUState(state)
+            sim.restore(saved)
+        tail, tail_expected, u = [], [], t
+        for _ in range(1500):
+            s.doStep(u, H)
+            sim.step(u, H)
+            tail.append(s.getReal(refs))
+            tail_expected.append(sim.output_values())
+            u += H
+        if run:
+            np.testing.assert_array_equal(np.array(tail), first)  # restored: the same bits
+        first = np.array(tail)
+        assert_ahead_equals_single(first, np.array(tail_expected))
+    s.freeFMUState(state)
     assert_ahead_equals_single(np.array(rows), np.array(expected))
 
 

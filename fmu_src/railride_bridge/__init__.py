@@ -37,27 +37,37 @@ fmi2Fatal); and the host's exit needs nothing from Python. A second interpreter 
 process through ``dlmopen`` was measured and refused: a pybind11 extension module (scipy.fft)
 aborted in ``PyGILState_Release`` there, and a C host with two such namespaces crashed at exit
 (pthread keys and TLS of two C libraries in one process). The price of a process is a round
-trip per call that reaches the model (about 10 us); the shared memory keeps it off the hot
-path, below.
+trip per call that reaches the model (tens of microseconds); the engine below keeps the steps
+off it.
 
 The protocol (bridge.h; :mod:`.server`)
 ---------------------------------------
 Every message is a length and its bytes. A request carries the operation (one per FMI call
-that needs the model), the number of steps the host served itself since the last request
-and the time they reached; a reply the call's status, the bridge's state and time, the log
-messages (status, category, text) that the host passes to its logger, and the call's results.
-The shared memory holds, rewritten by the runtime after every reply:
+that needs the model, and ``OP_ENGINE``), the number of steps the host took itself since the
+last request and the time they reached, and the inputs set in step mode since then; a reply
+the call's status, the bridge's state and time, the log messages (status, category, text) that
+the host passes to its logger, and the call's results. The shared memory holds:
 
 - the instance's Reals by value reference with a flag each: while ``valid[vr]`` is 1,
   ``reals[vr]`` is what ``fmi2GetReal`` returns for ``vr``, answered by the host alone;
-- the steps the slave has computed ahead (``fmi_ahead``, below): their end times and outputs.
-  While the host's ``fmi2DoStep`` is the next of them (the bridge's checks of the call and the
-  simulator's checks of its time, the same as in Python) and no input has been set since the
-  model last stepped, the host serves it from the memory: one row copied, no round trip. The
-  next request tells the runtime how many it served (``Bridge.advance``).
+- the engine, with which the host takes steps itself: the slave's exact discretisation for
+  one step size, ``x <- Phi x + G_prev s_prev + G_next s_next + G_held u`` and the outputs
+  ``y = C x + D_next s_next + D_held u``, the state, the held inputs ``u`` (the actuator forces;
+  with an external track its axle inputs too) and, for the internal track, a block of its
+  signals ``s`` (the axle displacements and velocities at the end of each of the next steps,
+  32 at first, doubling up to 1024 while they are used up).
 
-So a step in a run of equal steps with unchanged inputs costs a few comparisons in the host,
-and the model is called once per block of steps.
+The host's ``fmi2DoStep`` makes the bridge's checks of the call (step mode, a positive finite
+step, the time where the last step ended) and the simulator's of its time (the step size of
+the engine, the end time of the block's next row), then computes the step in C: a few hundred
+multiply-adds, no call to the runtime. An input set in step mode goes into ``u`` at once and to
+the runtime with the next request. When the block is used up, the step size changes or the
+first step comes, the host asks the runtime for a new engine (``OP_ENGINE``); only what the
+host cannot take (a refused call, a non-finite output) goes to the runtime as the call itself,
+and the runtime answers with the bridge's status and message. Every request first hands the
+runtime the state the host reached (``Bridge.advance``), so that ``fmi2GetFMUstate`` and every
+other call see the state as it is. So the runtime is called once per block, and every step
+of a run is taken by the same arithmetic, whatever the blocks or the calls between steps.
 
 What a slave may provide
 ------------------------
@@ -73,14 +83,15 @@ its Real variables in one array itself:
   value whenever the slave is initialised (from the end of ``exit_initialization_mode``
   until a reset), e.g. every output.
 
-and have the host serve the steps it computes ahead:
+and have the host take its steps:
 
-- ``fmi_ahead_capacity``: most steps of a block;
-- ``fmi_ahead()``: the current block or None, an object with ``count``, ``served`` (taken so
-  far), ``step_size`` [s], ``ends`` (end time of each step [s]), ``tolerance`` (of an end time
-  [s]), ``outputs`` ((count, n) in the order of ``fmi_mirrored_reals``) and ``finite``;
-- ``fmi_advance(steps, time)``: take the next ``steps`` steps of the block, as ``do_step``
-  would have, the last ending at ``time`` [s].
+- ``fmi_engine_capacity``: the largest engine, (states, track signals, steps of a block);
+- ``fmi_engine(current_time, step_size)``: (an engine for steps of ``step_size`` [s] from
+  ``current_time`` [s] on, the value references of its held inputs, their values); the engine
+  as :class:`railride_model.simulation.Engine` has it;
+- ``fmi_advance(steps, time, x, previous)``: the host took ``steps`` steps of the engine,
+  reaching the state ``x`` and the track signals ``previous`` at ``time`` [s] (its outputs
+  are in ``fmi_reals`` already).
 
 Exceptions: a ``ValueError`` or ``ArithmeticError`` (a user's bad value, a diverging run)
 is reported as its message; any other exception with its traceback. An exception in

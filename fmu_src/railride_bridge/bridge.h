@@ -8,7 +8,7 @@
 #include <stdint.h>
 
 /* Bumped whenever a message, an operation or the shared-memory layout changes. */
-#define BRIDGE_PROTOCOL 2
+#define BRIDGE_PROTOCOL 3
 #define BRIDGE_MAX_PATHS 64
 
 /* File descriptors of the runtime process: the socket to the host and the shared memory. */
@@ -38,6 +38,7 @@ enum bridge_op {
     OP_FREE_STATE,
     OP_REAL_STATUS,
     OP_BOOLEAN_STATUS,
+    OP_ENGINE, /* not an FMI call: the host asks for an engine for steps of h from t on */
 };
 
 /* The bridge's FMI state, as a reply reports it. */
@@ -62,33 +63,46 @@ enum bridge_state {
 #define REQUEST_HEAD 20
 #define REPLY_HEAD 20
 
-/* The start of the shared memory, written by the runtime at OP_INSTANTIATE. */
+/* The start of the shared memory, written by the runtime at OP_INSTANTIATE: where each array
+   is [bytes from the start] and the largest sizes the engine may have. */
 typedef struct {
     uint32_t protocol;
-    uint32_t n_reals;       /* reals: float64[n_reals] at reals_offset, indexed by value reference */
+    uint32_t n_reals;          /* reals: float64[n_reals], indexed by value reference */
     uint32_t reals_offset;
-    uint32_t valid_offset;  /* valid: uint8[n_reals]; 1 where reals[vr] is fmi2GetReal's answer */
-    uint32_t n_outputs;     /* the Real outputs of the steps computed ahead */
-    uint32_t capacity;      /* most steps computed ahead */
-    uint32_t outputs_vr_offset; /* uint32[n_outputs]: their value references */
-    uint32_t ends_offset;   /* float64[capacity]: end time of each step computed ahead [s] */
-    uint32_t rows_offset;   /* float64[capacity][n_outputs]: the outputs after each of them */
-    uint32_t n_inputs;      /* the Real inputs, which the host may take in step mode itself */
+    uint32_t valid_offset;     /* valid: uint8[n_reals]; 1 where reals[vr] is fmi2GetReal's */
+    uint32_t n_inputs;         /* the Real inputs, which the host may take in step mode */
     uint32_t inputs_vr_offset; /* uint32[n_inputs]: their value references */
-    uint32_t size;          /* of the whole shared memory [bytes] */
+    uint32_t n_outputs;        /* q: the outputs the engine computes */
+    uint32_t outputs_vr_offset; /* uint32[q]: their value references */
+    uint32_t max_states, max_signals, max_held, capacity; /* n, m, p and steps at most */
+    uint32_t held_vr_offset;   /* uint32[p]: the value references of the held inputs u */
+    uint32_t x_offset;         /* float64[n]: the state after the last step */
+    uint32_t previous_offset;  /* float64[m]: the track signals at its end */
+    uint32_t held_offset;      /* float64[p]: u, the held inputs' current values */
+    uint32_t phi_offset, g_prev_offset, g_next_offset, g_held_offset; /* n x (n, m, m, p) */
+    uint32_t c_offset, d_next_offset, d_held_offset; /* q x (n, m, p) */
+    uint32_t ends_offset;      /* float64[count]: end time of each step of the block [s] */
+    uint32_t signals_offset;   /* float64[count][m]: the track signals at each end */
+    uint32_t size;             /* of the whole shared memory [bytes] */
 } bridge_layout;
 
-/* The steps computed ahead, after bridge_layout; rewritten by the runtime after each reply. */
+/* The engine: what the host needs to take a step itself, written by the runtime after a reply
+ * whenever it changes (a new block, a new step size, a new state):
+ *   x <- Phi x + G_prev s_prev + G_next s_next + G_held u,   y = C x + D_next s_next + D_held u
+ * with s the track signals (m of them, the block's row of each step; none for an external
+ * track, whose axle inputs are held inputs) and u the held inputs. Matrices are row-major with
+ * their own sizes. The host updates x, the previous signals, u, served and time in place. */
 typedef struct {
-    uint64_t generation;    /* changes with every new block */
-    uint32_t count;         /* steps in the block */
-    uint32_t served;        /* taken by the runtime itself */
-    double step_size;       /* [s] */
-    double tolerance;       /* of a step's end time [s] */
-    uint32_t finite;        /* every output of the block is finite */
-    uint32_t reserved;
-} bridge_ahead;
+    uint64_t generation;       /* changes with every engine the runtime writes */
+    uint32_t active;           /* 0: every step goes to the runtime */
+    uint32_t n, m, p;
+    uint32_t count;            /* steps of the block (m > 0; any number when m = 0) */
+    uint32_t served;           /* steps the host has taken of it */
+    double step_size;          /* [s] */
+    double time;               /* of x [s] */
+} bridge_engine;
 
-#define BRIDGE_AHEAD_OFFSET 64 /* after bridge_layout */
+#define BRIDGE_ENGINE_OFFSET 128 /* after bridge_layout */
+#define BRIDGE_DATA_OFFSET 256   /* the arrays */
 
 #endif

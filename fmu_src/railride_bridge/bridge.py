@@ -110,12 +110,20 @@ class Bridge:
         if self._copied:
             self.reals[self._copy_to] = [getter() for getter in self._copied]
 
-    # -- steps the host serves itself -------------------------------------------------------
+    # -- steps the host takes itself (the engine) --------------------------------------------
 
-    def ahead(self):
-        """The steps the slave has computed ahead (its ``fmi_ahead()``), or None."""
-        ahead = getattr(self.slave, "fmi_ahead", None)
-        return ahead() if ahead is not None and self.state is STEPPING else None
+    def engine(self, current_time: float, step_size: float):
+        """The slave's engine for steps of ``step_size`` [s] from ``current_time`` [s] on (its
+        ``fmi_engine``: the engine, the held inputs' value references and values), where the
+        bridge would take such a step: in step mode, at the time the last step ended, a
+        positive finite step; otherwise None."""
+        engine = getattr(self.slave, "fmi_engine", None)
+        now = self.time
+        if engine is None or not (self.state is STEPPING and 0.0 < step_size < _INF and (
+                current_time == now or abs(current_time - now) <= 1e-9 * max(abs(now),
+                                                                              step_size))):
+            return None
+        return engine(current_time, step_size)
 
     def real_inputs(self) -> list[int]:
         """The value references of the Real inputs: in step mode the bridge takes any value
@@ -123,10 +131,10 @@ class Bridge:
         return sorted(vr for vr, v in self.vars.items()
                       if isinstance(v, Real) and v.causality == Fmi2Causality.input)
 
-    def advance(self, steps: int, time: float) -> None:
-        """Take note of the next ``steps`` steps of :meth:`ahead`, served by the host from the
-        shared memory; the last of them ended at ``time`` [s]."""
-        self.slave.fmi_advance(steps, time)
+    def advance(self, steps: int, time: float, x, previous) -> None:
+        """The host took ``steps`` steps of :meth:`engine` itself, reaching the state ``x`` and
+        the track signals ``previous`` at ``time`` [s]; its outputs are in :attr:`reals`."""
+        self.slave.fmi_advance(steps, time, x, previous)
         self.time = time
 
     # -- logging --------------------------------------------------------------------------

@@ -4,10 +4,11 @@
  * FMU's runtime, <model>_runtime beside this library, as a child process with a socket and a
  * shared memory; the runtime starts the Python that resources/bridge.txt names (the FMU's own,
  * or the building machine's) and runs the model there, so that no Python of the host process
- * is ever touched. Every FMI call that needs the model is one request and one reply on the
- * socket; fmi2GetReal of the mirrored values and the steps the model has computed ahead are
- * served from the shared memory without one. See __init__.py of this package for the design
- * and bridge.h for the protocol.
+ * is ever touched. The steps are taken here, in C, with the engine the model writes into the
+ * shared memory (its discretisation, state and track ahead); fmi2GetReal of the outputs and
+ * fmi2SetReal of inputs in step mode are answered here too. Every other FMI call, and a new
+ * engine once per block of steps, is one request and one reply on the socket. See __init__.py
+ * of this package for the design and bridge.h for the protocol.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -63,9 +64,10 @@ typedef struct {
     bridge_layout layout;
     double *reals;
     unsigned char *valid;
-    bridge_ahead *ahead;
-    uint32_t *output_vrs;
-    double *ends, *rows;
+    bridge_engine *engine;
+    uint32_t *output_vrs, *held_vrs;
+    double *x, *previous, *held, *phi, *g_prev, *g_next, *g_held, *c, *d_next, *d_held;
+    double *ends, *signals;
     unsigned char *is_input; /* by value reference: a Real input */
     double *last_input;      /* the value last set in step mode, while known[vr] */
     unsigned char *known;
@@ -75,7 +77,6 @@ typedef struct {
     int state;            /* the bridge's state after the last reply */
     double time;          /* its time, advanced by the steps served here [s] */
     uint32_t served;      /* steps served here since the last request */
-    int inputs_set;       /* a set since the model last stepped: serve nothing ahead */
     unsigned char *buf;   /* the message being built or read */
     size_t len, cap, at;
     char **strings;       /* what fmi2GetString returned last */
@@ -416,12 +417,25 @@ static int map_memory(Instance *in, int memfd) {
     in->memory = memory;
     in->memory_size = layout.size;
     in->layout = layout;
-    in->reals = (double *)(in->memory + layout.reals_offset);
-    in->valid = in->memory + layout.valid_offset;
-    in->ahead = (bridge_ahead *)(in->memory + BRIDGE_AHEAD_OFFSET);
-    in->output_vrs = (uint32_t *)(in->memory + layout.outputs_vr_offset);
-    in->ends = (double *)(in->memory + layout.ends_offset);
-    in->rows = (double *)(in->memory + layout.rows_offset);
+#define AT(type, offset) ((type *)(in->memory + layout.offset))
+    in->reals = AT(double, reals_offset);
+    in->valid = AT(unsigned char, valid_offset);
+    in->engine = (bridge_engine *)(in->memory + BRIDGE_ENGINE_OFFSET);
+    in->output_vrs = AT(uint32_t, outputs_vr_offset);
+    in->held_vrs = AT(uint32_t, held_vr_offset);
+    in->x = AT(double, x_offset);
+    in->previous = AT(double, previous_offset);
+    in->held = AT(double, held_offset);
+    in->phi = AT(double, phi_offset);
+    in->g_prev = AT(double, g_prev_offset);
+    in->g_next = AT(double, g_next_offset);
+    in->g_held = AT(double, g_held_offset);
+    in->c = AT(double, c_offset);
+    in->d_next = AT(double, d_next_offset);
+    in->d_held = AT(double, d_held_offset);
+    in->ends = AT(double, ends_offset);
+    in->signals = AT(double, signals_offset);
+#undef AT
     size_t n = layout.n_reals ? layout.n_reals : 1;
     in->is_input = calloc(n, 1);
     in->known = calloc(n, 1);
@@ -437,14 +451,18 @@ static int map_memory(Instance *in, int memfd) {
 }
 
 /* fmi2SetReal of inputs in step mode, which the bridge cannot refuse: kept here and sent with
-   the next request; a value equal to the one last set changes nothing. 1 if taken. */
+   the next request, and given to the engine's held inputs at once; a value equal to the one
+   last set changes nothing. 1 if taken. */
 static int take_inputs(Instance *in, const fmi2ValueReference vr[], size_t n,
                        const fmi2Real value[]) {
     if (!in->is_input || in->state != STATE_STEPPING) return 0;
     for (size_t i = 0; i < n; i++)
         if (vr[i] >= in->layout.n_reals || !in->is_input[vr[i]]) return 0;
+    const bridge_engine *e = in->engine;
     for (size_t i = 0; i < n; i++) {
         uint32_t r = vr[i];
+        for (uint32_t k = 0; e && e->active && k < e->p; k++)
+            if (in->held_vrs[k] == r) in->held[k] = value[i];
         if (in->known[r] && memcmp(&in->last_input[r], &value[i], sizeof(double)) == 0) continue;
         uint32_t k = 0; /* a value set twice before a request: the last one */
         while (k < in->n_set && in->set_vrs[k] != r) k++;
@@ -453,7 +471,6 @@ static int take_inputs(Instance *in, const fmi2ValueReference vr[], size_t n,
         in->set_values[k] = value[i];
         in->last_input[r] = value[i];
         in->known[r] = 1;
-        in->inputs_set = 1;
     }
     return 1;
 }
@@ -463,25 +480,58 @@ static void forget_inputs(Instance *in) {
     if (in->known) memset(in->known, 0, in->layout.n_reals ? in->layout.n_reals : 1);
 }
 
-/* fabs is a compiler built-in: the library needs no libm */
+/* fabs and isfinite are compiler built-ins: the library needs no libm */
 #define fabs __builtin_fabs
+#define isfinite __builtin_isfinite
 
-/* the next step, if the model computed it ahead: the bridge's and the simulator's checks of
-   do_step, then one row of outputs; 1 if served */
-static int serve_ahead(Instance *in, double t, double h) {
-    const bridge_ahead *a = in->ahead;
-    if (!a || in->inputs_set || in->state != STATE_STEPPING || !a->finite) return 0;
+/* The next step in the host, if the engine can take it: the bridge's checks of do_step (step
+   mode, a positive finite step, the time where the last step ended), the engine's step size,
+   and for an internal track the next row of the block, met at its end time as the simulator
+   meets it; then x <- Phi x + G_prev s_prev + G_next s_next + G_held u, y = C x + D_next s_next
+   + D_held u. A non-finite output is left to the runtime, which takes the step and says so.
+   1 if taken. */
+static int engine_step(Instance *in, double t, double h) {
+    bridge_engine *e = in->engine;
+    if (!e || !e->active || in->state != STATE_STEPPING) return 0;
     double now = in->time, scale = fabs(now) > h ? fabs(now) : h;
-    if (!(h > 0.0 && h < INFINITY) || !(t == now || fabs(t - now) <= 1e-9 * scale))
+    if (!(h > 0.0 && h < INFINITY) || !(t == now || fabs(t - now) <= 1e-9 * scale) ||
+        h != e->step_size)
         return 0;
-    uint32_t i = a->served + in->served;
-    if (h != a->step_size || i >= a->count || i >= in->layout.capacity ||
-        !(fabs(in->ends[i] - (t + h)) <= a->tolerance))
-        return 0;
-    const double *row = in->rows + (size_t)i * in->layout.n_outputs;
-    for (uint32_t j = 0; j < in->layout.n_outputs; j++) in->reals[in->output_vrs[j]] = row[j];
+    const uint32_t n = e->n, m = e->m, p = e->p, q = in->layout.n_outputs, i = e->served;
+    const double end = t + h, *next = NULL;
+    if (m) {
+        double tolerance = 1e-9 * (fabs(end) > 1.0 ? fabs(end) : 1.0);
+        if (i >= e->count || !(fabs(in->ends[i] - end) <= tolerance)) return 0;
+        next = in->signals + (size_t)i * m;
+    }
+    double x[in->layout.max_states], y[q];
+    const double *u = in->held, *prev = in->previous;
+    for (uint32_t r = 0; r < n; r++) {
+        const double *phi = in->phi + (size_t)r * n, *gp = in->g_prev + (size_t)r * m,
+                     *gn = in->g_next + (size_t)r * m, *gh = in->g_held + (size_t)r * p;
+        double sum = 0.0;
+        for (uint32_t k = 0; k < n; k++) sum += phi[k] * in->x[k];
+        for (uint32_t k = 0; k < m; k++) sum += gp[k] * prev[k] + gn[k] * next[k];
+        for (uint32_t k = 0; k < p; k++) sum += gh[k] * u[k];
+        x[r] = sum;
+    }
+    for (uint32_t o = 0; o < q; o++) {
+        const double *c = in->c + (size_t)o * n, *dn = in->d_next + (size_t)o * m,
+                     *dh = in->d_held + (size_t)o * p;
+        double sum = 0.0;
+        for (uint32_t k = 0; k < n; k++) sum += c[k] * x[k];
+        for (uint32_t k = 0; k < m; k++) sum += dn[k] * next[k];
+        for (uint32_t k = 0; k < p; k++) sum += dh[k] * u[k];
+        if (!isfinite(sum)) return 0;
+        y[o] = sum;
+    }
+    memcpy(in->x, x, n * sizeof *x);
+    if (m) memcpy(in->previous, next, m * sizeof *next);
+    for (uint32_t o = 0; o < q; o++) in->reals[in->output_vrs[o]] = y[o];
+    e->served++;
+    e->time = end;
     in->served++;
-    in->time = t + h;
+    in->time = end;
     return 1;
 }
 
@@ -722,7 +772,6 @@ static fmi2Status simple(fmi2Component c, enum bridge_op op, const char *functio
     INSTANCE(c);
     begin(in, op);
     fmi2Status status = call(in, function);
-    if (op != OP_TERMINATE) in->inputs_set = 0; /* the model starts afresh from here */
     if (op == OP_RESET) forget_inputs(in);
     return status;
 }
@@ -767,14 +816,24 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c) { return simple(c, OP_RESET, "
 FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
                                   fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     INSTANCE(c);
-    if (serve_ahead(in, t, h)) return fmi2OK;
+    if (engine_step(in, t, h)) return fmi2OK;
+    /* a new block of track, another step size, the first step: a new engine, if the bridge
+       would take the step (else the runtime refuses it with its message) */
+    double now = in->time, scale = fabs(now) > h ? fabs(now) : h;
+    if (in->layout.capacity && in->state == STATE_STEPPING && h > 0.0 && h < INFINITY &&
+        (t == now || fabs(t - now) <= 1e-9 * scale)) {
+        begin(in, OP_ENGINE);
+        put_f64(in, t);
+        put_f64(in, h);
+        fmi2Status status = call(in, "fmi2DoStep");
+        if (status == fmi2OK && engine_step(in, t, h)) return fmi2OK;
+        if (status > fmi2Discard) return status;
+    }
     begin(in, OP_DO_STEP);
     put_f64(in, t);
     put_f64(in, h);
     put_i32(in, noSetFMUStatePriorToCurrentPoint ? 1 : 0);
-    fmi2Status status = call(in, "fmi2DoStep");
-    in->inputs_set = 0;
-    return status;
+    return call(in, "fmi2DoStep");
 }
 
 /* the values of a get, from the reply's payload */
@@ -800,7 +859,6 @@ static fmi2Status set_values(Instance *in, enum bridge_op op, const char *functi
     put(in, vr, n * sizeof *vr);
     put(in, value, n * size);
     fmi2Status status = call(in, function);
-    if (status <= fmi2Warning) in->inputs_set = 1;
     forget_inputs(in);
     return status;
 }
@@ -899,9 +957,7 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
     put_u32(in, (uint32_t)n);
     put(in, vr, n * sizeof *vr);
     for (size_t i = 0; i < n; i++) put_str(in, value[i]);
-    fmi2Status status = call(in, "fmi2SetString");
-    if (status <= fmi2Warning) in->inputs_set = 1;
-    return status;
+    return call(in, "fmi2SetString");
 }
 
 /* -- FMU state: a number the runtime knows the state by ------------------------------------ */
@@ -925,7 +981,6 @@ FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     begin(in, OP_SET_STATE);
     put_u32(in, (uint32_t)(uintptr_t)state);
     fmi2Status status = call(in, "fmi2SetFMUstate");
-    in->inputs_set = 0;
     forget_inputs(in);
     return status;
 }

@@ -2,9 +2,9 @@
 
 ``runtime.c`` starts Python and calls :func:`main`, which reads requests from the socket on
 descriptor 3 until the host closes it, answers each with the call's status, the log messages
-and the call's results, and keeps the shared memory on descriptor 4 current: the instance's
-Reals with their valid flags, and the steps the slave has computed ahead (bridge.h has the
-layout). Only the standard library is imported before the first request, so that a missing
+and the call's results, and keeps the shared memory on descriptor 4 current (bridge.h has the
+layout): the instance's Reals with their valid flags, and the engine with which the host takes
+steps itself. Only the standard library is imported before the first request, so that a missing
 package is reported to the host by fmi2Instantiate instead of ending the process.
 """
 
@@ -18,18 +18,22 @@ import traceback
 import warnings
 
 SOCKET_FD, MEMORY_FD = 3, 4
-PROTOCOL = 2
+PROTOCOL = 3
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 (INSTANTIATE, SET_DEBUG_LOGGING, SETUP_EXPERIMENT, ENTER_INITIALIZATION_MODE,
  EXIT_INITIALIZATION_MODE, TERMINATE, RESET, DO_STEP, GET_REAL, GET_INTEGER, GET_BOOLEAN,
  GET_STRING, SET_REAL, SET_INTEGER, SET_BOOLEAN, SET_STRING, GET_STATE, SET_STATE, FREE_STATE,
- REAL_STATUS, BOOLEAN_STATUS) = range(1, 22)
+ REAL_STATUS, BOOLEAN_STATUS, ENGINE) = range(1, 23)
 #: the bridge's states by their code in a reply (bridge.h, enum bridge_state)
 STATE_CODES = {"instantiated": 0, "initialization mode": 1, "step mode": 2, "terminated": 3,
                "error": 4}
-LAYOUT = struct.Struct("<12I")            # bridge_layout
-AHEAD = struct.Struct("<QIIddII")         # bridge_ahead
-AHEAD_OFFSET = 64
+LAYOUT = struct.Struct("<26I")            # bridge_layout
+ENGINE_HEAD = struct.Struct("<QIIIIIIdd") # bridge_engine
+ENGINE_OFFSET, DATA_OFFSET = 128, 256
+#: after these the host's engine is void: they may change the slave's state (a set the host
+#: took itself changes only the engine's held inputs, which the host has set already)
+_VOID_ENGINE = (INSTANTIATE, EXIT_INITIALIZATION_MODE, TERMINATE, RESET, DO_STEP, SET_REAL,
+                SET_INTEGER, SET_BOOLEAN, SET_STRING, SET_STATE)
 _U32, _I32, _F64 = struct.Struct("<I"), struct.Struct("<i"), struct.Struct("<d")
 _HEAD = struct.Struct("<IIdI")            # request: op, steps served, their time, inputs set
 _REPLY = struct.Struct("<iIdI")           # reply: status, state, time, number of messages
@@ -107,49 +111,90 @@ class Server:
 
         bridge = self.bridge
         slave = bridge.slave
-        capacity = int(getattr(slave, "fmi_ahead_capacity", 0))
+        n, m, capacity = getattr(slave, "fmi_engine_capacity", (0, 0, 0))
         outputs = list(getattr(slave, "fmi_mirrored_reals", ())) if capacity else []
         inputs = bridge.real_inputs()
-        n_reals = len(bridge.valid)
-        vrs_at = AHEAD_OFFSET + AHEAD.size
-        inputs_at = vrs_at + 4 * len(outputs)
-        ends_at = (inputs_at + 4 * len(inputs) + 7) // 8 * 8
-        rows_at = ends_at + 8 * capacity
-        reals_at = rows_at + 8 * capacity * len(outputs)
-        valid_at = reals_at + 8 * n_reals
-        size = (valid_at + n_reals + 4095) // 4096 * 4096
+        n_reals, q, p = len(bridge.valid), len(outputs), len(inputs)
+        offsets, at = {}, DATA_OFFSET
+        for name, count, size in (
+                ("inputs_vr", p, 4), ("outputs_vr", q, 4), ("held_vr", p, 4), ("x", n, 8),
+                ("previous", m, 8), ("held", p, 8), ("phi", n * n, 8), ("g_prev", n * m, 8),
+                ("g_next", n * m, 8), ("g_held", n * p, 8), ("c", q * n, 8),
+                ("d_next", q * m, 8), ("d_held", q * p, 8), ("ends", capacity, 8),
+                ("signals", capacity * m, 8), ("reals", n_reals, 8), ("valid", n_reals, 1)):
+            at = (at + 7) // 8 * 8
+            offsets[name] = (at, count)
+            at += count * size
+        size = (at + 4095) // 4096 * 4096
         os.ftruncate(MEMORY_FD, size)
         self.memory = memory = mmap.mmap(MEMORY_FD, size)
-        LAYOUT.pack_into(memory, 0, PROTOCOL, n_reals, reals_at, valid_at, len(outputs), capacity,
-                         vrs_at, ends_at, rows_at, len(inputs), inputs_at, size)
-        np.frombuffer(memory, np.uint32, len(outputs), vrs_at)[:] = outputs
-        np.frombuffer(memory, np.uint32, len(inputs), inputs_at)[:] = inputs
-        self.reals = np.frombuffer(memory, np.float64, n_reals, reals_at)
-        self.valid = np.frombuffer(memory, np.uint8, n_reals, valid_at)
-        self.ends = np.frombuffer(memory, np.float64, capacity, ends_at)
-        self.rows = np.frombuffer(memory, np.float64, capacity * len(outputs),
-                                  rows_at).reshape(capacity, len(outputs))
-        self.capacity = capacity
+        o = {name: offset for name, (offset, _) in offsets.items()}
+        LAYOUT.pack_into(memory, 0, PROTOCOL, n_reals, o["reals"], o["valid"], p, o["inputs_vr"],
+                         q, o["outputs_vr"], n, m, p, capacity, o["held_vr"], o["x"],
+                         o["previous"], o["held"], o["phi"], o["g_prev"], o["g_next"],
+                         o["g_held"], o["c"], o["d_next"], o["d_held"], o["ends"], o["signals"],
+                         size)
+        self.arrays = {name: np.frombuffer(memory, np.uint32 if name.endswith("_vr") else
+                                           np.uint8 if name == "valid" else np.float64,
+                                           count, offset)
+                       for name, (offset, count) in offsets.items()}
+        self.arrays["inputs_vr"][:] = inputs
+        self.arrays["outputs_vr"][:] = outputs
+        self.outputs = np.array(outputs, dtype=np.intp)
+        self.capacity = (n, m, p, capacity)
+        self.engine = None  # (n, m) of the engine written last
 
-    def _publish(self) -> None:
-        """Copy the Reals, their flags and the steps computed ahead into the shared memory."""
+    def _publish(self, op: int) -> None:
+        """Copy the Reals and their flags into the shared memory; void the engine after a call
+        that may have changed the slave's state."""
         bridge = self.bridge
         if bridge is None or self.memory is None:
             return
-        self.reals[:] = bridge.reals[:len(self.reals)]
-        self.valid[:] = bridge.valid
-        ahead = bridge.ahead() if self.capacity else None
-        if ahead is None or ahead.count > self.capacity:
-            self.published = None
-            AHEAD.pack_into(self.memory, AHEAD_OFFSET, self.generation, 0, 0, 0.0, 0.0, 0, 0)
+        a = self.arrays
+        a["reals"][:] = bridge.reals[:len(a["reals"])]
+        a["valid"][:] = bridge.valid
+        if op in _VOID_ENGINE:
+            self._write_engine(None)
+
+    def _write_engine(self, found) -> None:
+        """The engine (``Bridge.engine``'s) into the shared memory, or none (None, or one
+        larger than the memory holds: the runtime then takes the steps)."""
+        a = self.arrays
+        n_max, m_max, p_max, capacity = self.capacity
+        if found is not None:
+            engine, held_vrs, held = found
+            n, m, p = len(engine.x), engine.G_next.shape[1], len(held)
+            count = engine.count
+            if n > n_max or m > m_max or p > p_max or count > capacity:
+                found = None
+        self.generation += 1
+        if found is None:
+            self.engine = None
+            ENGINE_HEAD.pack_into(self.memory, ENGINE_OFFSET, self.generation, 0, 0, 0, 0, 0, 0,
+                             0.0, self.bridge.time)
             return
-        if ahead is not self.published:
-            self.published = ahead
-            self.generation += 1
-            self.ends[:ahead.count] = ahead.ends
-            self.rows[:ahead.count] = ahead.outputs
-        AHEAD.pack_into(self.memory, AHEAD_OFFSET, self.generation, ahead.count, ahead.served,
-                        ahead.step_size, ahead.tolerance, int(ahead.finite), 0)
+        a["held_vr"][:p] = held_vrs
+        a["held"][:p] = held
+        a["x"][:n] = engine.x
+        a["previous"][:m] = engine.previous
+        for name, matrix in (("phi", engine.Phi), ("g_prev", engine.G_prev),
+                             ("g_next", engine.G_next), ("g_held", engine.G_held),
+                             ("c", engine.C), ("d_next", engine.D_next),
+                             ("d_held", engine.D_held)):
+            a[name][:matrix.size] = matrix.ravel()
+        if count:
+            a["ends"][:count] = engine.ends
+            a["signals"][:count * m] = engine.signals.ravel()
+        self.engine = (n, m)
+        ENGINE_HEAD.pack_into(self.memory, ENGINE_OFFSET, self.generation, 1, n, m, p, count, 0,
+                         engine.step_size, self.bridge.time)
+
+    def _sync(self, served: int, time: float) -> None:
+        """The host took ``served`` steps of the engine: hand its state to the slave."""
+        n, m = self.engine
+        a = self.arrays
+        self.bridge.reals[self.outputs] = a["reals"][self.outputs]
+        self.bridge.advance(served, time, a["x"][:n].copy(), a["previous"][:m].copy())
 
     # -- requests ---------------------------------------------------------------------------
 
@@ -166,12 +211,12 @@ class Server:
         failure = None
         try:
             if served:
-                self.bridge.advance(served, time)
+                self._sync(served, time)
             if n_set:  # inputs the host took in step mode: after the steps it served
                 sets = [(r.u32(), r.f64()) for _ in range(n_set)]
                 self.bridge.set_real([vr for vr, _ in sets], [v for _, v in sets])
             status = self.HANDLERS[op](self, r, out)
-            self._publish()
+            self._publish(op)
         except Exception as exc:  # noqa: BLE001 - a bug of the bridge: fatal, with its traceback
             status, out = FATAL, Writer()
             failure = (FATAL, "logStatusFatal", f"operation {op}: the FMU's Python bridge failed: "
@@ -283,6 +328,13 @@ class Server:
         out.f64(value)
         return status
 
+    def engine(self, r: Reader, out: Writer) -> int:
+        """The host asks for an engine for steps of h from t on (OK), or takes no more steps
+        itself (DISCARD: the runtime will take the step)."""
+        found = self.bridge.engine(r.f64(), r.f64()) if self.capacity[3] else None
+        self._write_engine(found)
+        return OK if self.engine is not None else DISCARD
+
     def boolean_status(self, r: Reader, out: Writer) -> int:
         status, value = self.bridge.boolean_status(r.i32())
         out.u32(1 if value else 0)
@@ -299,7 +351,7 @@ class Server:
         SET_REAL: _set("set_real", "d"), SET_INTEGER: _set("set_integer", "i"),
         SET_BOOLEAN: _set("set_boolean", "i"), SET_STRING: set_string, GET_STATE: get_state,
         SET_STATE: set_state, FREE_STATE: free_state, REAL_STATUS: real_status,
-        BOOLEAN_STATUS: boolean_status,
+        BOOLEAN_STATUS: boolean_status, ENGINE: engine,
     }
 
 

@@ -137,6 +137,9 @@ class RailVehicle(Fmi2Slave):
         self.fmi_mirrored_reals = tuple(range(first, first + len(outputs)))
         self._y = self.fmi_reals[first:first + len(outputs)]
         self._output_refs = list(self.fmi_mirrored_reals)
+        refs = {v.name: vr for vr, v in self.vars.items()}
+        self._force_refs = [refs["actuator.force_front"], refs["actuator.force_rear"]]
+        self._track_refs = [refs[f"track.{k}_axle{j + 1}_in"] for k in "zv" for j in range(4)]
 
     # -- variables --------------------------------------------------------
     def _parameter(self, var_type, name, description, unit=None):
@@ -238,19 +241,24 @@ class RailVehicle(Fmi2Slave):
                                      f"{as_typed(current_time + step_size)!r} s")
         return True
 
-    # -- steps computed ahead, served by the bridge's host side (railride_bridge) ----------
-    #: most steps computed ahead at once [-]
-    fmi_ahead_capacity = AHEAD_STEPS
+    # -- the steps the bridge's host takes itself (railride_bridge: the engine) -------------
+    #: the engine's largest sizes: states (flexible carbody with Maxwell dampers: 16), track
+    #: signals, steps of a block
+    fmi_engine_capacity = (16, 8, AHEAD_STEPS)
 
-    def fmi_ahead(self):
-        """The simulator's block of steps computed ahead (outputs in the order of
-        :attr:`fmi_mirrored_reals`), or None."""
-        return None if self._sim is None else self._sim.ahead
+    def fmi_engine(self, current_time, step_size):
+        """(the simulator's :class:`~.simulation.Engine` for steps of ``step_size`` [s] from
+        ``current_time`` [s] on, the value references of its held inputs, their values)."""
+        engine = self._sim.engine(current_time, step_size)
+        if self._sim.track is None:
+            return engine, self._track_refs + self._force_refs, self._track_in + self._force
+        return engine, self._force_refs, list(self._force)
 
-    def fmi_advance(self, steps, time):
-        """The bridge served ``steps`` steps of :meth:`fmi_ahead` itself, up to ``time`` [s]."""
-        self._sim.advance(steps, time)
-        self._refresh_outputs()
+    def fmi_advance(self, steps, time, x, previous):
+        """The bridge's host took ``steps`` steps of :meth:`fmi_engine` itself, reaching the
+        state ``x`` and the track signals ``previous`` at ``time`` [s] (the outputs it wrote
+        into :attr:`fmi_reals`)."""
+        self._sim.take_steps(steps, time, x, previous)
 
     def get_real(self, vrs):
         # under pythonfmu's binary, one batched call of every output per step: one conversion

@@ -182,6 +182,7 @@ class VehicleSimulator:
         self._ahead_next = _AHEAD_FIRST
         # no input has changed since the last step started
         self._steady = False
+        self._engine: Engine | None = None
 
     # -- state and held inputs -------------------------------------------------------------
     @property
@@ -327,22 +328,50 @@ class VehicleSimulator:
         self._steady = True
         self.time = current_time + step_size
 
-    @property
-    def ahead(self) -> _Ahead | None:
-        """The block of steps computed ahead, or None while stepping one at a time."""
-        return self._ahead
+    # -- a host that takes the steps itself (the FMU's bridge) -------------------------------
+    def engine(self, current_time: float, step_size: float) -> Engine:
+        """What a host needs to take the steps of this run from ``current_time`` [s] on itself,
+        each of ``step_size`` [s] (see :class:`Engine`): the exact discretisation for that
+        step size, the state now, and for the internal track its signals at the ends of the
+        next steps (32 at first, twice as many as the last engine's when the host took all of
+        those, up to :data:`AHEAD_STEPS`). The steps continue the current run of equal steps
+        or start a new one, as :meth:`step` would."""
+        self._leave_ahead()
+        k = self._on_grid(current_time, step_size)
+        g = self._grid
+        d = self._discrete(step_size)
+        n, q = len(self._x), len(self._cx)
+        if self.track is not None:
+            last = self._engine
+            count = min(AHEAD_STEPS, 2 * last.count if last is not None and last.count
+                        and last.taken == last.count else _AHEAD_FIRST)
+            ends = g.end(k + np.arange(count))
+            eta, v = self._track_at(ends)
+            m = 2 * N_AXLES
+            engine = Engine(step_size, d.Phi, d.Psi[:, :m], d.Psi[:, m:], d.Gamma_f, self._cx,
+                            self._du[:, :m], self._du[:, m:], self._x.copy(),
+                            np.concatenate([self._eta, self._v]), ends, np.hstack([eta, v]))
+        else:
+            engine = Engine(step_size, d.Phi, np.zeros((n, 0)), np.zeros((n, 0)),
+                            np.hstack([d.Psi, d.Gamma_f]), self._cx, np.zeros((q, 0)), self._du,
+                            self._x.copy(), np.zeros(0), None, np.zeros((0, 0)))
+        self._engine = engine
+        return engine
 
-    def advance(self, steps: int, time: float) -> None:
-        """Take the next ``steps`` steps of :attr:`ahead` as :meth:`step` would, the last of
-        them ending at ``time`` [s]: a host that served them from the block itself (the FMU's
-        bridge) tells the simulator so."""
-        a = self._ahead
-        if a is None or not 0 < steps <= a.count - a.served:
-            raise ValueError(f"cannot advance {steps} steps: "
-                             f"{0 if a is None else a.count - a.served} computed ahead")
-        a.served += steps
-        a.grid.steps += steps
+    def take_steps(self, steps: int, time: float, x, previous) -> None:
+        """The host took the next ``steps`` steps of :meth:`engine` itself, reaching the state
+        ``x`` and the track signals ``previous`` at ``time`` [s]: go on from there."""
+        e = self._engine
+        if e is None or (e.ends is not None and not 0 < steps <= len(e.ends) - e.taken):
+            raise ValueError(f"the host cannot have taken {steps} steps of this engine")
+        e.taken += steps
+        self._x = np.array(x, dtype=float)
+        if self.track is not None:
+            self._eta, self._v = (np.array(previous[:N_AXLES], dtype=float),
+                                  np.array(previous[N_AXLES:], dtype=float))
+        self._grid.steps += steps
         self.time = time
+        self._steady = False
 
     def _single_step(self, k: int) -> None:
         d = self._discrete(self._grid.step_size)
@@ -475,10 +504,39 @@ class _Ahead:
     track: tuple[np.ndarray, np.ndarray] | None  # axle displacements, velocities after each step
     served: int = 1
 
+
+@dataclass
+class Engine:
+    """The next steps of a run as a host takes them itself, with ``s`` the track signals (the
+    axle displacements and velocities [m, m/s], 8) and ``u`` the held inputs (the actuator
+    forces [N]; with an external track first its 8 axle inputs, and then no ``s``)::
+
+        x_(k+1) = Phi x_k + G_prev s_k + G_next s_(k+1) + G_held u,
+        y_(k+1) = C x_(k+1) + D_next s_(k+1) + D_held u
+
+    (y: :attr:`VehicleSimulator.outputs`), the same exact discretisation as the simulator's
+    own steps. Step k of the engine ends at ``ends[k]`` [s] with the signals ``signals[k]``;
+    the state now is ``x`` with the signals ``previous``. With an external track ``ends`` is
+    None: any number of steps of ``step_size`` [s]."""
+
+    step_size: float
+    Phi: np.ndarray
+    G_prev: np.ndarray
+    G_next: np.ndarray
+    G_held: np.ndarray
+    C: np.ndarray
+    D_next: np.ndarray
+    D_held: np.ndarray
+    x: np.ndarray
+    previous: np.ndarray
+    ends: np.ndarray | None
+    signals: np.ndarray
+    taken: int = 0       # steps the host has taken of it
+
     @property
-    def step_size(self) -> float:
-        """[s]"""
-        return self.grid.step_size
+    def count(self) -> int:
+        """Steps of track signals (0 with an external track) [-]."""
+        return 0 if self.ends is None else len(self.ends)
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
