@@ -48,9 +48,14 @@ def test_every_figure_has_a_value_per_repeat(report):
     for name in ("real", "noop"):
         for loop in ("dostep", "dostep_getreal", "bare", "pipeline", "fixed"):
             assert f"fmu.{name}.{loop}" in keys
+    for name in ("real", "noop_c"):  # the raw loops against the C floor
+        for loop in ("raw", "raw_inputs"):
+            assert f"fmu.{name}.{loop}" in keys
     for key in ("wz.cdr", "wz.protobuf", "wz.json", "paper.study", "sweep.point_s",
                 "sweep.wall_1", "ratio.pipeline_real_over_bare_noop",
-                "ratio.bare_real_over_bare_noop"):
+                "ratio.bare_real_over_bare_noop", "ratio.raw_real_over_raw_noop_c",
+                "ratio.raw_inputs_real_over_raw_inputs_noop_c",
+                "ratio.pipeline_real_over_raw_noop_c"):
         assert key in keys
     for f in report.figures:
         assert f.values and all(math.isfinite(v) for v in f.values), f.key

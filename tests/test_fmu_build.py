@@ -17,6 +17,7 @@ import railride.fmi.bridge as bridge
 from railride.fmi.build import build_fmu, source_hash
 from railride.fmi.runner import FmuRunner
 from railride.log.writer import output_names
+from test_simulation import assert_ahead_equals_single
 
 
 def test_the_same_sources_build_the_same_bytes(built_fmu, tmp_path):
@@ -97,4 +98,6 @@ def test_without_a_compiler_the_build_falls_back_with_a_warning(tmp_path, monkey
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=300)
     assert done.returncode == 0, done.stderr
-    np.testing.assert_array_equal(np.load(f"{fallback}.npy"), np.load(f"{built_fmu}.npy"))
+    # pythonfmu's binary runs the model's numpy steps, the bridge its own C steps of the same
+    # discretisation: equal but for the order of the sums
+    assert_ahead_equals_single(np.load(f"{built_fmu}.npy"), np.load(f"{fallback}.npy"))

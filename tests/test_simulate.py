@@ -267,8 +267,9 @@ def test_full_disk_finishes_the_log_with_what_fits(stub, tmp_path, limit):
     log = read_log(out)
     assert log.complete
     samples = len(log["/carbody/acceleration"].log_time_ns) if log.series else 0
-    # the limit below the first chunk keeps the metadata; the other keeps chunks too
-    assert (samples > 0) == (limit > 1_000_000) and samples < 30_001
+    # the larger limit keeps chunks; the smaller keeps the metadata and what chunks fit below
+    # it (a chunk is flushed after 0.8 s of wall time too, so how many is the machine's pace)
+    assert samples < 30_001 and (samples > 0 or limit < 1_000_000)
     stop = log.metadata["railride.stop"]
     assert stop["reason"] == "cannot write the log: File too large"
     assert stop["time_s"] == repr(max(samples - 1, 0) * H)

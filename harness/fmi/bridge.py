@@ -200,7 +200,7 @@ def _package_entries(source: Path, prefix: str) -> dict[str, bytes]:
 
 def build_with_bridge(script: Path, out: Path, *, tag: str,
                       project_files: Iterable[Path] = (), native: bool | None = None,
-                      runtime: str = "bundled", warn: Warn = print_warning, **options) -> Path:
+                      runtime: str = "machine", warn: Warn = print_warning, **options) -> Path:
     """Build a pythonfmu slave script into an FMU at ``out`` with the native bridge.
 
     Parameters
@@ -218,10 +218,11 @@ def build_with_bridge(script: Path, out: Path, *, tag: str,
         binary; None: the bridge where a C compiler is found, else pythonfmu's binary and
         a warning.
     runtime
-        ``"bundled"``: the FMU carries the Python it runs (:mod:`.runtime`), runs where the
-        building machine's Python is absent and declares ``needsExecutionTool="false"``;
-        ``"machine"``: it runs the building machine's Python, found by absolute paths, so
-        only there (small and quick to build). pythonfmu's binary is always ``"machine"``.
+        ``"machine"``: the FMU runs the building machine's Python, found by absolute paths,
+        so only there (small and quick to build); ``"bundled"``: it carries the Python it
+        runs (:mod:`.runtime`, whose probe drives the RailVehicle slave), runs where the
+        building machine's Python is absent and declares ``needsExecutionTool="false"``.
+        pythonfmu's binary is always ``"machine"``.
     options
         pythonfmu's model options (``canGetAndSetFMUstate=True``, ...).
     """

@@ -142,5 +142,4 @@ def build_stub_fmu(out_dir: str | Path, kind: str = "scripted", native: bool = T
     source = _SOURCE.format(outputs=tuple(outputs), scripted=kind == "scripted", class_name=class_name)
     script.write_text(source)
     tag = hashlib.sha256((source + bridge_hash()).encode()).hexdigest()[:12]
-    return build_with_bridge(script, out_dir / f"{class_name}.fmu", tag=tag, native=native,
-                             runtime="machine")
+    return build_with_bridge(script, out_dir / f"{class_name}.fmu", tag=tag, native=native)

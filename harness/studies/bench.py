@@ -266,6 +266,8 @@ class _Instance:
         md = read_model_description(str(fmu))
         self.outputs = [v for v in md.modelVariables if v.causality == "output"]
         self.refs = [v.valueReference for v in self.outputs]
+        self.forces = [v.valueReference for v in md.modelVariables
+                       if v.name in ("actuator.force_front", "actuator.force_rear")]
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), unzipdir=unzip_dir),
                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.slave.instantiate(loggingOn=False)
@@ -299,6 +301,38 @@ class _Instance:
                 do_step(component, k * h, h, fmi2True)
         return time.perf_counter() - start
 
+    def raw(self, n_steps: int, inputs_every_step: bool) -> float:
+        """Wall time of n steps through one raw ctypes loop with preallocated arrays, the FMU's
+        own functions without fmpy's wrappers: ``fmi2DoStep`` + ``fmi2GetReal`` of every
+        output, and first ``fmi2SetReal`` of both actuator forces to new values if asked [s]."""
+        from ctypes import POINTER, c_int, c_size_t, c_uint, c_void_p
+
+        self.initialise()
+
+        def function(name, *argtypes):
+            f = getattr(self.slave.dll, name)
+            f.argtypes, f.restype = [c_void_p, *argtypes], c_int
+            return f
+        vrs, values = POINTER(c_uint), POINTER(c_double)
+        do_step = function("fmi2DoStep", c_double, c_double, c_int)
+        get_real = function("fmi2GetReal", vrs, c_size_t, values)
+        set_real = function("fmi2SetReal", vrs, c_size_t, values)
+        n, component, h = len(self.refs), self.slave.component, STEP_S
+        refs, out = (c_uint * n)(*self.refs), (c_double * n)()
+        forces, force = (c_uint * 2)(*self.forces), (c_double * 2)()
+        start = time.perf_counter()
+        if inputs_every_step:
+            for k in range(n_steps):
+                force[0], force[1] = 10.0 * k, -10.0 * k
+                set_real(component, forces, 2, force)
+                do_step(component, k * h, h, 1)
+                get_real(component, refs, n, out)
+        else:
+            for k in range(n_steps):
+                do_step(component, k * h, h, 1)
+                get_real(component, refs, n, out)
+        return time.perf_counter() - start
+
     def bare(self, n_steps: int) -> float:
         """Wall time of the bare fmpy loop: ``doStep`` + one ``getReal`` of every output [s]."""
         self.initialise()
@@ -317,7 +351,9 @@ class _Instance:
 
 #: the FMUs of the fmu section: key -> (label, which loops run on it)
 _FMUS = {
-    "real": ("RailVehicle FMU", ("dostep", "dostep_getreal", "bare", "pipeline")),
+    "real": ("RailVehicle FMU", ("dostep", "dostep_getreal", "raw", "raw_inputs", "bare",
+                                 "pipeline")),
+    "noop_c": ("no-op C FMU", ("raw", "raw_inputs")),
     "noop": ("no-op pythonfmu FMU", ("dostep", "dostep_getreal", "bare", "pipeline")),
     "real_pythonfmu": ("RailVehicle FMU, pythonfmu's binary", ("dostep", "dostep_getreal",
                                                                "bare")),
@@ -335,6 +371,7 @@ def _build_fmus(folder: Path, say) -> tuple[dict[str, Path], list[str]]:
     from fmpy import read_model_description
 
     from railride.fmi.build import build_fmu
+    from railride.fmi.noop import build_noop_c_fmu
     from railride.fmi.stub import build_stub_fmu
 
     fmus, notes = {"real": build_fmu(folder / "RailVehicle.fmu")}, []
@@ -343,6 +380,9 @@ def _build_fmus(folder: Path, say) -> tuple[dict[str, Path], list[str]]:
             notes.append("the RailVehicle FMU has pythonfmu's binary (no native bridge)")
     md = read_model_description(str(fmus["real"]))
     outputs = [(v.name, v.unit or "m") for v in md.modelVariables if v.causality == "output"]
+    inputs = [(v.name, v.unit) for v in md.modelVariables
+              if v.name in ("actuator.force_front", "actuator.force_rear")]
+    fmus["noop_c"] = build_noop_c_fmu(folder / "NoOpC.fmu", outputs, inputs)
     fmus["noop"] = build_stub_fmu(folder / "noop", "noop", native=False, outputs=outputs)
     try:
         fmus["real_pythonfmu"] = build_fmu(folder / "RailVehicle_pythonfmu.fmu", native=False)
@@ -385,7 +425,7 @@ def _fmu_section(settings: Settings, folder: Path, say) -> tuple[list[Figure], s
                if "pipeline" in _FMUS[k][1]}
     try:
         for k, inst in instances.items():  # warm-up: first instantiation, imports, caches
-            inst.bare(200)
+            inst.raw(200, False)
             if k in runners:
                 _pipeline(runners[k], fmus[k], 200, folder / "warmup.mcap")
         for r in range(settings.fmu_rounds):
@@ -397,8 +437,12 @@ def _fmu_section(settings: Settings, folder: Path, say) -> tuple[list[Figure], s
                 def record(loop, seconds):
                     times.setdefault(f"{k}.{loop}", []).append(seconds)
 
-                record("dostep", inst.lean(n, False))
-                record("dostep_getreal", inst.lean(n, True))
+                if "dostep" in loops:
+                    record("dostep", inst.lean(n, False))
+                    record("dostep_getreal", inst.lean(n, True))
+                if "raw" in loops:
+                    record("raw", inst.raw(n, False))
+                    record("raw_inputs", inst.raw(n, True))
                 if "bare" in loops:
                     record("bare", inst.bare(n))
                 if "pipeline" in loops:
@@ -422,6 +466,9 @@ def _fmu_section(settings: Settings, folder: Path, say) -> tuple[list[Figure], s
 
     loop_labels = {"dostep": ("doStep alone", "steps/s"),
                    "dostep_getreal": (f"doStep + getReal({n_out})", "steps/s"),
+                   "raw": (f"raw loop, doStep + getReal({n_out})", "steps/s"),
+                   "raw_inputs": (f"raw loop, setReal(2) + doStep + getReal({n_out})",
+                                  "steps/s"),
                    "bare": ("bare fmpy loop", "steps/s"),
                    "pipeline": ("railride simulate, per step", "steps/s")}
     figures = []
@@ -436,6 +483,14 @@ def _fmu_section(settings: Settings, folder: Path, say) -> tuple[list[Figure], s
                                   f"fixed cost", "ms", [1e3 * t for t in times[f"{k}.fixed"]],
                                   "per run, besides its steps"))
     figures += [
+        Figure("fmu", "ratio.raw_real_over_raw_noop_c", "raw loop: RailVehicle / no-op C FMU",
+               "x", ratio("real.raw", "noop_c.raw"), "target <= 1.5"),
+        Figure("fmu", "ratio.raw_inputs_real_over_raw_inputs_noop_c",
+               "raw loop, forces set every step: RailVehicle / no-op C FMU", "x",
+               ratio("real.raw_inputs", "noop_c.raw_inputs"), "target <= 2"),
+        Figure("fmu", "ratio.pipeline_real_over_raw_noop_c",
+               "railride simulate per step / raw loop of the no-op C FMU", "x",
+               ratio("real.pipeline", "noop_c.raw"), "target <= 3"),
         Figure("fmu", "ratio.pipeline_real_over_bare_noop",
                "pipeline (real FMU) / bare loop (no-op)", "x",
                ratio("real.pipeline", "noop.bare"), "target <= 1.3"),

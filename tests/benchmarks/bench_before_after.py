@@ -3,9 +3,10 @@
 Installs railride as of git revision ``--before`` (default 9ee7e1a, main before the speed work of
 issue 12) into its own virtual environment (``--venv``, reused while it holds that revision),
 copies this checkout's bench code into it (``railride/studies/bench.py``, ``railride/cli/bench.py``
-and what builds the no-op FMU: ``railride/fmi/stub.py``, ``railride/fmi/bridge.py``, and the
-bridge's sources where the older railride has none), so that one and the same bench measures both
-installations against the same no-op FMU (the older railride builds its own RailVehicle FMU), then runs
+and what builds the no-op FMUs: ``railride/fmi/stub.py``, ``railride/fmi/noop.py`` and ``noop.c``,
+and ``railride/fmi/bridge.py`` with the bridge's sources where the older railride has none), so
+that one and the same bench measures both installations against the same no-op FMUs (the older
+railride builds its own RailVehicle FMU, with its own bridge), then runs
 ``railride bench --json`` there and in this environment in the order ``--order`` gives:
 before, after by default; before,after,after,before evens out a drift in the machine's load.
 Prints each run's table and then every figure side by side (medians, and after / before).
@@ -29,7 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 #: this checkout's bench code, copied into the older installation: the bench, and what builds
 #: its no-op FMU (the same pythonfmu FMU before and after)
-BENCH_FILES = ("studies/bench.py", "fmi/stub.py", "fmi/bridge.py", "cli/bench.py")
+BENCH_FILES = ("studies/bench.py", "fmi/stub.py", "fmi/noop.py", "fmi/noop.c", "cli/bench.py")
 _RUN_BENCH = ("import argparse, sys\n"
               "from railride.cli import bench, leave\n"
               "parser = argparse.ArgumentParser()\n"
@@ -63,9 +64,10 @@ def prepare_before(revision: str, venv: Path) -> Path:
                         capture_output=True).stdout.strip())
     for name in BENCH_FILES:
         shutil.copyfile(ROOT / "harness" / name, package / name)
-    bridge = package.parent / "railride_bridge"
-    if not bridge.exists():  # older than the bridge: its sources, for the no-op FMU's build
-        shutil.copytree(ROOT / "fmu_src" / "railride_bridge", bridge)
+    if not (package / "fmi" / "bridge.py").exists():
+        # older than the bridge: this one's build and sources, for the no-op FMUs' builds
+        shutil.copyfile(ROOT / "harness" / "fmi" / "bridge.py", package / "fmi" / "bridge.py")
+        shutil.copytree(ROOT / "fmu_src" / "railride_bridge", package.parent / "railride_bridge")
     return python
 
 

@@ -22,6 +22,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from railride.fmi.build import build_fmu
+from railride.fmi.noop import build_noop_c_fmu
 
 STEP_S = 0.002
 
@@ -97,14 +98,30 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=5, help="repetitions of each measure")
     parser.add_argument("--steps", type=int, default=50000, help="steps of the timed loop")
     args = parser.parse_args()
+    results: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory(prefix="railride_bench_lifecycle_") as tmp:
         folder = Path(tmp)
-        for kind, runtime in (("self-contained", "bundled"), ("machine-bound", "machine")):
-            seconds, fmu = _timed(lambda: build_fmu(folder / f"{runtime}.fmu", runtime=runtime))
+        for kind, runtime in (("self-contained", "bundled"), ("machine-bound", "machine"),
+                              ("no-op C FMU, the same outputs and inputs", None)):
+            if runtime is None:
+                md = read_model_description(str(fmu))
+                seconds, fmu = _timed(lambda: build_noop_c_fmu(
+                    folder / "noop.fmu", [(v.name, v.unit) for v in md.modelVariables
+                                          if v.causality == "output"],
+                    [(v.name, v.unit) for v in md.modelVariables if v.causality == "input"]))
+            else:
+                seconds, fmu = _timed(lambda: build_fmu(folder / f"{runtime}.fmu",
+                                                        runtime=runtime))
             print(f"{kind}: built in {seconds:.1f} s, {fmu.stat().st_size / 1e6:.2f} MB")
-            (folder / runtime).mkdir()
-            for name, value in _measure(fmu, folder / runtime, args.runs, args.steps).items():
+            (folder / str(runtime)).mkdir()
+            figures = _measure(fmu, folder / str(runtime), args.runs, args.steps)
+            for name, value in figures.items():
                 print(f"  {name:<36} {value:10.3f}")
+            results[kind] = figures
+        noop = results["no-op C FMU, the same outputs and inputs"]
+        for kind in ("self-contained", "machine-bound"):
+            print(f"{kind} / no-op C: step {results[kind]['step, outputs read [us]'] / noop['step, outputs read [us]']:.2f}x, "
+                  f"forces set every step {results[kind]['step, forces set every step [us]'] / noop['step, forces set every step [us]']:.2f}x")
 
 
 if __name__ == "__main__":
