@@ -46,6 +46,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
     fmi2True,
     fmi2ValueReference,
+    fmi2Warning,
 )
 from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription, ModelVariable
@@ -425,8 +426,9 @@ class FmuRunner:
     def _loop(self, slave: FMU2Slave, n_steps: int, h: float, sink: Sink,
               stop: threading.Event, progress: Callable[[int], None] | None, feed=None) -> int:
         component = slave.component
-        do_step, get_real = slave.fmi2DoStep, slave.fmi2GetReal
-        set_real = slave.fmi2SetReal
+        # the FMU's own functions, typed by fmpy, without its wrappers' Python calls per step
+        do_step, get_real, set_real = (getattr(slave.dll, name) for name in
+                                       ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal"))
         in_refs, n_in, _, in_row = feed if feed is not None else (None, 0, None, None)
         refs, n_refs = self._output_refs, len(self._output_refs)
         rows, block = self._rows, self._block
@@ -435,13 +437,18 @@ class FmuRunner:
         k = first = row = 0
         deadline = clock() + max_wall
         try:
-            get_real(component, refs, n_refs, rows[0])  # sample 0: the initialised outputs
+            status = get_real(component, refs, n_refs, rows[0])  # the initialised outputs
+            if status > fmi2Warning:
+                raise FMICallException("fmi2GetReal", status)
             row = 1
             while k < n_steps and not is_set():
-                if n_in:  # the inputs at t_k, held by the FMU over the step from t_k
-                    set_real(component, in_refs, n_in, in_row(k))
-                do_step(component, k * h, h, fmi2True)
-                get_real(component, refs, n_refs, rows[row])
+                # the inputs at t_k, held by the FMU over the step from t_k
+                if n_in and (status := set_real(component, in_refs, n_in, in_row(k))) > fmi2Warning:
+                    raise FMICallException("fmi2SetReal", status)
+                if (status := do_step(component, k * h, h, fmi2True)) > fmi2Warning:
+                    raise FMICallException("fmi2DoStep", status)
+                if (status := get_real(component, refs, n_refs, rows[row])) > fmi2Warning:
+                    raise FMICallException("fmi2GetReal", status)
                 k += 1
                 row += 1
                 if row == rows_per_block or clock() >= deadline:
