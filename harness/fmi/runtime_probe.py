@@ -8,7 +8,7 @@ reports is what the model and the bridge import, not what the probe does.
 :func:`workload` drives the pythonfmu slave ``railride_model.fmi.RailVehicle`` through
 ``railride_bridge.bridge.Bridge`` (the Python half of the native bridge) over every code path the
 FMU has: default parameters, every internal track spectrum, the external track, the flexible
-carbody with Maxwell dampers, a bad parameter (its ``ParameterError`` message) and an
+carbody with Maxwell dampers, the engine the bridge's host steps with, a bad parameter (its ``ParameterError`` message) and an
 unexpected exception (its formatted traceback), ``get_state``/``set_state``, ``reset``, and
 steps of varying size with changing actuator forces. It returns the outputs of every step.
 
@@ -113,6 +113,16 @@ def workload():
         _check(instance.initialise(), f"{name}: exit_initialization_mode")
         outputs[name] = instance.run(N_STEPS, changes.get("track.external", False))
         _check(instance.bridge.terminate(), "terminate")
+
+    # the engine the host steps with, and its steps handed back
+    instance = _Instance(np, Bridge, "engine")
+    _check(instance.initialise(), "engine: exit_initialization_mode")
+    outputs["engine"] = instance.run(2, False)
+    step = STEP_SIZES[0]
+    engine = instance.bridge.engine(instance.bridge.time, step)
+    if engine is None:
+        raise RuntimeError("the slave gave the bridge no engine")
+    instance.bridge.advance(1, instance.bridge.time + step, engine[0].x, engine[0].previous)
 
     # a saved state restored gives the same steps again
     instance = _Instance(np, Bridge, "state")
