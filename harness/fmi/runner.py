@@ -51,6 +51,7 @@ from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription, ModelVariable
 
 from railride.errors import UserError
+from railride.files import check_input_file, quote
 from railride_model.parameters import as_typed
 
 #: FMI 2.0 status codes, as fmpy and the FMU's logger report them
@@ -141,8 +142,9 @@ def check_fmu(fmu_path: str | PathLike) -> ModelDescription:
     """
     path = Path(fmu_path)
     if not path.is_file():
-        raise UserError(f"FMU {path} does not exist" if not path.exists()
-                        else f"FMU {path} is not a file")
+        if not path.exists():
+            check_input_file(path, "FMU")  # says why: missing, under a file, a link loop
+        raise UserError(f"FMU {quote(path)} is not a file")
     try:
         with zipfile.ZipFile(path) as archive:
             names = set(archive.namelist())
