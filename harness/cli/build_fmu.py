@@ -18,20 +18,22 @@ FMU goes to artifacts/RailVehicle.fmu, where the other commands look for it.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from railride.files import check_output_file
+from railride.files import check_output_file, file_argument, hold_output
 from railride.fmi.build import DEFAULT_FMU, build_fmu, source_hash
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=DEFAULT_FMU, metavar="PATH.fmu",
+    parser.add_argument("--out", type=file_argument, default=DEFAULT_FMU, metavar="PATH.fmu",
                         help=f"where to write the FMU, a file ending in .fmu (default "
                              f"{DEFAULT_FMU}); an FMU there is replaced")
 
 
 def run(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out", kind="zip", suffixes=(".fmu",))
-    path = build_fmu(args.out)
+    # the build renames a complete FMU over --out; the lock on --out refuses a second build-fmu
+    # into it while this one runs (the two would share the bridge's temporary file)
+    with hold_output(args.out):
+        path = build_fmu(args.out)
     print(f"built {path} (model sources {source_hash()})")
     return 0

@@ -31,10 +31,19 @@ so a killed run still says what it was. A write that fails (full disk, file-size
 cost the file either: :meth:`RideLogWriter.finish_after_error` cuts it back to the last record
 that reached the operating system, adds a record saying why it ends there and writes the
 summary, dropping the latest chunks when even that does not fit.
+
+One writer per file: since a log is written in place (which is what keeps a killed run's
+chunks), :meth:`RideLogWriter.start` first takes an exclusive ``flock`` on it
+(:func:`railride.files.lock_output`) and holds it until the log is finished. A second writer
+of the same file, in this process or another, is refused with a
+:class:`~railride.errors.UserError` naming the file and the first writer's pid, before it has
+truncated a byte; without the lock, two runs into one file both completed and left a file
+that no MCAP reader could read. The lock dies with its process, so a killed run leaves none.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import struct
 import time
@@ -71,7 +80,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC
 
 from railride import __version__
 from railride.errors import Interrupted, RunError
-from railride.files import is_write_error
+from railride.files import is_write_error, lock_output
 
 
 @dataclass(frozen=True)
@@ -345,6 +354,7 @@ class RideLogWriter:
         self._series: dict[str, _Group] = {}
         self._samples = self._add_group(self.topics) if self.topics else None
         self._stream: BinaryIO | None = None
+        self._lock: int | None = None  # the descriptor holding lock_output on the file
         self._offset = 0
         self._crc = 0
         self._chunk = _OpenChunk()
@@ -406,8 +416,15 @@ class RideLogWriter:
     # -- lifecycle ---------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Open the file and write the header, the schemas and the channels."""
-        self._stream = open(self.path, "wb")
+        """Lock the file (:func:`~railride.files.lock_output`: a second writer of it is
+        refused, a :class:`~railride.errors.UserError`, before anything is truncated), open it
+        and write the header, the schemas and the channels."""
+        self._lock = lock_output(self.path)
+        try:
+            self._stream = open(self.path, "wb")
+        except BaseException:
+            self._unlock()
+            raise
         self._write(MCAP0_MAGIC)
         records = RecordBuilder()
         Header(profile="", library=f"railride/{__version__} {LIBRARY_IDENTIFIER}").write(records)
@@ -554,6 +571,7 @@ class RideLogWriter:
         self._write(MCAP0_MAGIC)
         self._stream.close()
         self._finished = True
+        self._unlock()
 
     def finish_after_error(self, name: str,
                            record: Callable[[int], Mapping[str, str]]) -> int:
@@ -575,7 +593,13 @@ class RideLogWriter:
                 error = exc
         if error is None:
             raise RuntimeError("finish_after_error before start")
+        self._unlock()
         raise error
+
+    def _unlock(self) -> None:
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
 
     def _flushed(self) -> None:
         self._stream.flush()
