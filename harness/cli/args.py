@@ -116,7 +116,8 @@ def track_profile(args: argparse.Namespace):
     from railride.track.profile import read_profile
 
     return read_profile(args.track_profile, position=args.position_column,
-                        level=args.level_column, unit=args.profile_unit, topic=args.profile_topic)
+                        level=args.level_column, unit=args.profile_unit, topic=args.profile_topic,
+                        what="--track-profile")
 
 
 def parse_start_time(text: str) -> int:

@@ -192,6 +192,12 @@ def check_speed_kmh(speed_kmh: float, what: str = "speed") -> float:
     return float(speed_kmh)
 
 
+def _inputs(config: SimulationConfig, fmu: Path | None) -> list[tuple[str, Path | None]]:
+    """The files a run reads, which its log must not overwrite: the FMU and the profile."""
+    profile = config.track_profile
+    return [("FMU", fmu), ("--track-profile", None if profile is None else profile.path)]
+
+
 def _check_run(config: SimulationConfig) -> None:
     fs, duration = config.sample_rate_hz, config.duration_s
     if not (math.isfinite(fs) and fs >= MIN_SAMPLE_RATE_HZ):
@@ -210,7 +216,7 @@ def _check_run(config: SimulationConfig) -> None:
     if config.n_steps < 1:
         raise UserError(f"duration must last at least one step of {config.step_size_s:g} s [s]; "
                         f"got {duration:g}")
-    check_output_file(config.out, "--out", kind="mcap", inputs=[("FMU", config.fmu)])
+    check_output_file(config.out, "--out", kind="mcap", inputs=_inputs(config, config.fmu))
     check_disk_space(Path(config.out).parent, log_bytes(duration, fs),
                      f"a log of {duration:g} s at {fs:g} Hz",
                      "simulate a shorter duration or write the log elsewhere")
@@ -393,7 +399,7 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
     with (stop_on_signals() if stop is None else nullcontext(stop)) as stop:
         with _open_runner(config, runner, on_log) as runner:
             check_output_file(config.out, "--out", kind="mcap",
-                              inputs=[("FMU", runner.fmu_path)])
+                              inputs=_inputs(config, runner.fmu_path))
             _check_units(runner)
             overrides = resolve_parameters(config, runner)
             values = runner.parameter_values(overrides)

@@ -54,11 +54,14 @@ class Profile:
         Vertical level at those positions [m].
     source
         Where it came from (a path, a topic), for messages and metadata.
+    path
+        The file it was read from, if any: an input no output may overwrite.
     """
 
     position_m: np.ndarray
     level_m: np.ndarray
     source: str
+    path: Path | None = None
 
     def __post_init__(self):
         p = np.asarray(self.position_m, dtype=float)
@@ -124,13 +127,15 @@ def check_spacing_for_speed(profile: Profile, speed_m_s: float) -> None:
 
 
 def read_profile(path: str | Path, *, position: str | None = None, level: str | None = None,
-                 unit: str | None = None, topic: str = PROFILE_TOPIC) -> Profile:
+                 unit: str | None = None, topic: str = PROFILE_TOPIC,
+                 what: str = "profile") -> Profile:
     """The profile in a table (CSV/TSV/Parquet/.mat) or in an MCAP topic.
 
     Parameters
     ----------
     path
-        The file; an MCAP file is recognised by its magic.
+        The file (a readable regular file: :func:`~railride.files.check_input_file`); an MCAP
+        file is recognised by its magic.
     position, level
         Column (table) or field (MCAP) names; default: position as :func:`read_table` looks for
         it, level among :data:`LEVEL_NAMES` (or the only data column); MCAP: "position", "level".
@@ -138,10 +143,13 @@ def read_profile(path: str | Path, *, position: str | None = None, level: str | 
         Unit of columns that state none: m, mm, cm (the level) [-].
     topic
         MCAP topic of the profile.
+    what
+        How the user gave the file, for the messages (e.g. ``"--track-profile"``).
     """
     from railride.data.tables import is_table, read_table
+    from railride.files import check_input_file
 
-    path = Path(path)
+    path = check_input_file(path, what)
     if not is_table(path):
         return _read_mcap_profile(path, topic, position or PROFILE_FIELDS[0],
                                   level or PROFILE_FIELDS[1])
@@ -149,7 +157,7 @@ def read_profile(path: str | Path, *, position: str | None = None, level: str | 
                        step_hint="a position column")
     name = level or _level_column(table)
     source = f"{path} (column {name!r})"
-    return Profile(table.base, table.si(name, "length", unit), source)
+    return Profile(table.base, table.si(name, "length", unit), source, path)
 
 
 def _level_column(table) -> str:
@@ -175,7 +183,7 @@ def _read_mcap_profile(path: Path, topic: str, position: str, level: str) -> Pro
     if not reader.recovery.complete:
         raise UserError(f"{path}: the file is damaged or truncated; a profile is not replayed "
                         f"from part of a recording")
-    return Profile(values[0], values[1], f"{path} (topic {topic})")
+    return Profile(values[0], values[1], f"{path} (topic {topic})", path)
 
 
 class AxleInputs:
@@ -230,11 +238,13 @@ def write_profile(profile: Profile, path: str | Path, metadata: dict[str, str]) 
                              else None, suffixes=WRITE_SUFFIXES)
     suffix = path.suffix.lower()
     if suffix == ".mcap":
-        from railride.log.writer import LogField, LogTopic, RideLogWriter
+        from railride.log.writer import LogField, LogTopic, RideLogWriter, open_log
 
         topic = LogTopic(PROFILE_TOPIC, "railride_msgs/msg/TrackProfile",
                          tuple(LogField(name, name, "m") for name in PROFILE_FIELDS))
-        with RideLogWriter(path, profile.spacing_m, topics=[topic]) as log:
+        # open_log: a full disk or an interrupt leaves the log finished, saying why it ends
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open_log(RideLogWriter(path, profile.spacing_m, topics=[topic])) as log:
             log.add_metadata("railride.track", dict(metadata))
             columns = np.column_stack([profile.position_m, profile.level_m])
             block = 1 << 16
