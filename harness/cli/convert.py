@@ -21,13 +21,14 @@ import sys
 from pathlib import Path
 
 from railride.data.convert import DEFAULT_TOPIC, convert_table
+from railride.files import file_argument
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``railride convert``."""
     parser.add_argument("input", type=Path, metavar="IN",
                         help="table to convert: .csv, .tsv, .txt, .parquet or .mat")
-    parser.add_argument("--out", type=Path, required=True, metavar="LOG.mcap",
+    parser.add_argument("--out", type=file_argument, required=True, metavar="LOG.mcap",
                         help="MCAP log to write")
     parser.add_argument("--topic", default=DEFAULT_TOPIC,
                         help=f"topic of the messages (default {DEFAULT_TOPIC})")

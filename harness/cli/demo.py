@@ -14,7 +14,7 @@ import argparse
 
 from railride.comfort.analysis import DEFAULT_TOPIC, analyse
 from railride.files import check_output_dir, check_output_file, make_dir
-from railride.fmi.build import ensure_fmu
+from railride.fmi.build import DEFAULT_FMU, ensure_fmu
 from railride.studies.demo import (
     DEMO_DIR,
     POINTS,
@@ -34,9 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     log_path, plot = DEMO_DIR / "demo.mcap", DEMO_DIR / "demo.png"
-    check_output_dir(DEMO_DIR, "the demo's folder", names=[log_path.name, plot.name])
-    check_output_file(log_path, "the demo's log", kind="mcap")
-    check_output_file(plot, "the demo's plot")
+    check_output_dir(DEMO_DIR, "the demo's folder")
+    check_output_file(log_path, "the demo's log", kind="mcap", inputs=[("FMU", DEFAULT_FMU)])
+    check_output_file(plot, "the demo's plot", inputs=[("FMU", DEFAULT_FMU), ("log", log_path)])
     fmu = ensure_fmu()
     params = VehicleParameters()
     print_interface(fmu)

@@ -28,6 +28,7 @@ from railride.cli.args import (
     track_profile,
 )
 from railride.errors import UserError
+from railride.files import file_argument
 from railride.fmi.runner import LogMessage
 from railride.fmi.simulate import SimulationConfig, simulate
 from railride_model.simulation import SPEED_RANGE_KMH
@@ -39,7 +40,7 @@ DEFAULT_DURATION_S = 300.0
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fmu", type=Path, metavar="PATH", help="FMU to run (default: artifacts/RailVehicle.fmu, "
                         "built when missing or older than fmu_src/)")
-    parser.add_argument("--out", type=Path, required=True, metavar="LOG.mcap",
+    parser.add_argument("--out", type=file_argument, required=True, metavar="LOG.mcap",
                         help="MCAP log to write")
     parser.add_argument("--speed-kmh", type=float, metavar="KMH", help="vehicle speed (default 160) [km/h]")
     parser.add_argument("--duration-s", type=float, default=None, metavar="S",

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from railride.cli.args import add_spectrum_arguments, add_track_arguments, track_spectrum
 from railride.errors import UserError
-from railride.files import FIGURE_SUFFIXES, check_output_file
+from railride.files import FIGURE_SUFFIXES, check_output_file, file_argument
 from railride.track import PROFILE_TOPIC
 from railride_model.simulation import MAX_SEED
 from railride_model.track import NORMALISATIONS
@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="track_command", required=True, metavar="synth|analyse")
     synth = sub.add_parser("synth", help="write a realisation of a standard spectrum",
                            description=__doc__)
-    synth.add_argument("--out", type=Path, required=True, metavar="FILE",
+    synth.add_argument("--out", type=file_argument, required=True, metavar="FILE",
                        help="profile to write: .csv, .parquet or .mcap")
     add_spectrum_arguments(synth)
     add_track_arguments(synth)
@@ -64,7 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          help="unit of columns whose header states none")
     analyse.add_argument("--profile-topic", default=PROFILE_TOPIC, metavar="TOPIC",
                          help=f"MCAP topic (default {PROFILE_TOPIC})")
-    analyse.add_argument("--plot", type=Path, metavar="PATH",
+    analyse.add_argument("--plot", type=file_argument, metavar="PATH",
                          help="PSD plot (default FILE_psd.png next to FILE)")
     analyse.add_argument("--json", action="store_true", help="machine-readable output")
 
@@ -97,7 +97,7 @@ def _analyse(args: argparse.Namespace) -> int:
     plot = args.plot or args.profile.with_name(args.profile.stem + "_psd.png")
     check_output_file(plot, "--plot", inputs=[("FILE", args.profile)], suffixes=FIGURE_SUFFIXES)
     profile = read_profile(args.profile, position=args.position_column, level=args.level_column,
-                           unit=args.profile_unit, topic=args.profile_topic)
+                           unit=args.profile_unit, topic=args.profile_topic, what="FILE")
     result = analyse_profile(profile)
     write_psd_plot(result, plot)
     for note in result.notes:

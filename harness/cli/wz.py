@@ -56,7 +56,7 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from railride.comfort import ride_index
-from railride.files import FIGURE_SUFFIXES, check_input_file, check_output_file
+from railride.files import FIGURE_SUFFIXES, check_input_file, check_output_file, file_argument
 from railride.comfort.analysis import (
     DEFAULT_TOPIC,
     analyse,
@@ -91,7 +91,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "cm/s2, mm/s2")
     parser.add_argument("--time-column", metavar="NAME",
                         help="a table's time column (default: time, t, time_s, timestamp, ...)")
-    parser.add_argument("--annotate", type=Path, metavar="OUT.mcap",
+    parser.add_argument("--annotate", type=file_argument, metavar="OUT.mcap",
                         help="also write the indices as topics next to the accelerations")
     parser.add_argument("--method", choices=ride_index.METHODS, default="energy",
                         help="Wz method (default energy)")
@@ -101,8 +101,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also give Wz per window of this length, a whole number of "
                              "records [s]")
     parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
-    parser.add_argument("--csv", type=Path, metavar="PATH", help="also write a CSV table")
-    parser.add_argument("--plot", type=Path, metavar="PATH",
+    parser.add_argument("--csv", type=file_argument, metavar="PATH",
+                        help="also write a CSV table")
+    parser.add_argument("--plot", type=file_argument, metavar="PATH",
                         help="also write a PNG with the PSD, the weightings and Wz per window")
 
 
