@@ -12,7 +12,10 @@ a :class:`~railride.errors.UserError` or a model parameter error is bad input
 SIGTERM an interrupt (exit 130; see :mod:`railride.interrupts`). An error of the
 environment (a path that cannot be read or written, a full disk) is reported with
 the path: exit 2 for a path the user gave, 1 for a write that failed during the
-run. Anything else is a bug, reported in one line with its type (exit 1).
+run; a write to stdout that fails (a full disk under a redirection) says so, naming
+stdout. Anything else is a bug, reported in one line with its type (exit 1). The line
+stays one line: paths are quoted where they hold control characters
+(:func:`railride.files.quote`), and any control character left in a message is escaped.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import sys
 import traceback
 
 from railride.errors import RunError, UserError
+from railride.files import is_write_error, quote
 from railride.interrupts import interrupt_on_signals, keep_signals, raise_deferred
 from railride_model.parameters import ParameterError
 
@@ -97,10 +101,56 @@ def describe_os_error(exc: OSError) -> str:
     """One line for an error of the environment: what failed, on which path."""
     text = exc.strerror or str(exc)
     if exc.filename is not None:
-        text = f"{exc.filename}: {text}"
+        text = f"{quote(exc.filename)}: {text}"
     if getattr(exc, "filename2", None) is not None:
-        text += f" ({exc.filename2})"
+        text += f" ({quote(exc.filename2)})"
     return text
+
+
+#: characters that would break the one line of a message (C0 and C1 controls, line and
+#: paragraph separators), escaped as Python writes them in a string
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def _one_line(text: str) -> str:
+    return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+
+
+class _Stdout:
+    """``sys.stdout`` for the duration of a command: a write that the environment refuses
+    (full disk, file-size limit) becomes a :class:`RunError` naming stdout, and what is still
+    buffered is dropped, so that the interpreter's last flush does not fail a second time."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _failed(self, exc: OSError) -> RunError:
+        try:
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, self._stream.fileno())
+            os.close(null)
+        except (OSError, ValueError, AttributeError):  # not a file descriptor (captured)
+            pass
+        return RunError(f"cannot write stdout: {exc.strerror or exc}")
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except OSError as exc:
+            if not is_write_error(exc):
+                raise
+            raise self._failed(exc) from exc
+
+    def flush(self):
+        try:
+            return self._stream.flush()
+        except OSError as exc:
+            if not is_write_error(exc):
+                raise
+            raise self._failed(exc) from exc
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,9 +164,11 @@ def main(argv: list[str] | None = None) -> int:
     def fail(kind: str, message: object, code: int) -> int:
         if debug:
             traceback.print_exc()
-        print(f"{name}: {kind}{message}", file=sys.stderr)
+        print(_one_line(f"{name}: {kind}{message}"), file=sys.stderr)
         return code
 
+    stdout = sys.stdout
+    sys.stdout = _Stdout(stdout)
     try:
         with keep_signals():
             parser = build_parser(command if command in COMMANDS else None)
@@ -143,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback on --debug
         return fail("internal error: ", f"{type(exc).__name__}: {exc} (--debug shows the "
                     f"traceback)", 1)
+    finally:
+        sys.stdout = stdout
 
 
 def leave(code: int) -> None:
