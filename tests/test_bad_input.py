@@ -725,3 +725,370 @@ def test_wz_on_a_damaged_log_says_so_and_rates_every_intact_chunk(ws, tmp_path, 
     assert "gaps longer than 10 samples" in err  # the lost chunk is left out, not interpolated
     signal = json.loads(out)["signals"][0]
     assert 0 < signal["duration_s"] < 12.0 and signal["wz"]["quality"] > 0
+
+
+# =============================================================================================
+# issue 20, part 1: special files, every input against every output, one writer per output,
+# symbolic link loops, a full disk under every MCAP writer, one-line messages
+# =============================================================================================
+#
+# Each case is tagged with its class. A device node, a FIFO or a socket given as an output is
+# refused in one line, never replaced nor opened (railride writes regular files only); as an
+# input it is refused too (the readers need a file they can seek in). Every check that could
+# open a FIFO runs under a deadline (_no_hang), so that a regression fails instead of hanging.
+
+class _Hung(BaseException):
+    """Raised by the deadline's alarm: not an Exception, so no handler of the CLI takes it."""
+
+
+@pytest.fixture
+def _no_hang():
+    """Fail a case that blocks (on a FIFO, say) instead of waiting for ever: SIGALRM after
+    60 s, far beyond the second that a refusal up front takes under load."""
+    def alarm(signum, frame):
+        raise _Hung("the command blocked for 60 s")
+
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(60)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _kind_snapshot(folder: Path) -> dict:
+    """As _snapshot, but special files are recorded by their kind, never opened."""
+    import stat as st
+
+    out = {}
+    for path in sorted(folder.rglob("*")):
+        rel = str(path.relative_to(folder))
+        mode = path.lstat().st_mode
+        if st.S_ISLNK(mode):
+            out[rel] = ("link", os.readlink(path))
+        elif st.S_ISDIR(mode):
+            out[rel] = ("dir",)
+        elif st.S_ISREG(mode):
+            out[rel] = ("file", hashlib.sha256(path.read_bytes()).hexdigest())
+        else:
+            out[rel] = ("special", st.S_IFMT(mode), path.lstat().st_ino)
+    return out
+
+
+@pytest.fixture(scope="module")
+def sp(tmp_path_factory, ws):
+    """Special files, hard and symbolic links, loops, folders holding logs where a command
+    writes its files, and names with a newline; no case may change any of them."""
+    from railride.track.profile import Profile, write_profile
+
+    s = tmp_path_factory.mktemp("special")
+    for name in ("pipe.csv", "pipe.mcap", "pipe.fmu", "pipe.png"):
+        os.mkfifo(s / name)
+    server = socket.socket(socket.AF_UNIX)
+    server.bind(str(s / "sock.csv"))
+    server.close()  # the socket file stays
+    for name in ("loop", "loop.mcap", "loop.csv", "loop.fmu"):
+        (s / name).symlink_to(name)
+    os.link(ws / "profile.csv", s / "hard_profile.mcap")
+    (s / "soft_profile.mcap").symlink_to(ws / "profile.csv")
+    x = np.arange(400) * 0.25
+    write_profile(Profile(x, 1e-3 * np.sin(0.4 * x), "sine"), s / "profile.mcap", {})
+    os.link(s / "profile.mcap", s / "hard_profile2.mcap")
+    # folders where a command would replace an MCAP log with its own file, or write to a FIFO
+    for folder, name in (("paper", "summary.md"), ("bending", "summary.md"),
+                         ("validate", "validation.md"), ("sweep", "results.csv")):
+        (s / folder).mkdir()
+        shutil.copy(ws / "good.mcap", s / folder / name)
+        (s / f"{folder}_fifo").mkdir()
+        os.mkfifo(s / f"{folder}_fifo" / name)
+    (s / "paper_link").symlink_to(s / "paper")
+    (s / "bad\nname.mcap").write_text("not a log\n")
+    shutil.copy(ws / "good.mcap", s / "log\nwith newline.mcap")
+    return s
+
+
+#: (class, argv, exit code, text the one line must contain); {w} the workspace, {s} sp
+CASES_20 = [
+    # -- special files as outputs: refused, never replaced, never opened
+    *[("special", (*cmd.split(" "), dev), 2, f"{dev} is a character device, not a regular file")
+      for dev in ("/dev/null", "/dev/full")
+      for cmd in ("wz {w}/good.mcap --csv", "wz {w}/good.mcap --annotate",
+                  "simulate --fmu {fmu} --out", "convert {w}/table.csv --out")],
+    *[("special", (*cmd.split(" "), out), 2, "is a FIFO (named pipe), not a regular file")
+      for cmd, out in (("wz {w}/good.mcap --csv", "{s}/pipe.csv"),
+                       ("wz {w}/good.mcap --annotate", "{s}/pipe.mcap"),
+                       ("simulate --fmu {fmu} --out", "{s}/pipe.mcap"),
+                       ("convert {w}/table.csv --out", "{s}/pipe.mcap"),
+                       ("track synth --out", "{s}/pipe.csv"),
+                       ("track synth --out", "{s}/pipe.mcap"),
+                       ("track analyse {w}/profile.csv --plot", "{s}/pipe.png"),
+                       ("wz {w}/good.mcap --plot", "{s}/pipe.png"),
+                       ("build-fmu --out", "{s}/pipe.fmu"))],
+    ("special", ("wz", "{w}/good.mcap", "--csv", "{s}/sock.csv"), 2,
+     "is a socket, not a regular file"),
+    # ... inside an output folder
+    *[("special", (*cmd.split(" "), "{s}/" + folder), 2,
+       f"{name} is a FIFO (named pipe), not a regular file")
+      for cmd, folder, name in (("paper --out", "paper_fifo", "summary.md"),
+                                ("study bending --out", "bending_fifo", "summary.md"),
+                                ("validate --fmu {fmu} --speeds 160 --tracks good --out",
+                                 "validate_fifo", "validation.md"),
+                                ("sweep --fmu {fmu} --speeds 100 --out", "sweep_fifo",
+                                 "results.csv"))],
+    # ... and as inputs: refused, never opened (a FIFO's open blocks until a writer comes)
+    *[("special", tuple(argv.split(" ")), 2, "is a FIFO (named pipe), not a regular file; "
+                                             "railride reads regular files only")
+      for argv in ("wz {s}/pipe.mcap", "wz {s}/pipe.csv", "convert {s}/pipe.csv --out {w}/c.mcap",
+                   "simulate --fmu {fmu} --out {w}/x.mcap --track-profile {s}/pipe.csv",
+                   "reference --track-profile {s}/pipe.csv", "track analyse {s}/pipe.csv "
+                   "--plot {w}/a.png")],
+    ("special", ("wz", "/dev/null"), 2, "/dev/null is a character device"),
+
+    # -- every input against every output, by file identity
+    *[("identity", ("simulate", "--fmu", "{fmu}", "--track-profile", profile, "--out", out), 2,
+       "is the --track-profile; an output must not overwrite an input")
+      for profile, out in (("{w}/profile.csv", "{s}/hard_profile.mcap"),
+                           ("{w}/profile.csv", "{s}/soft_profile.mcap"),
+                           ("{s}/profile.mcap", "{s}/hard_profile2.mcap"),
+                           ("{s}/hard_profile2.mcap", "{s}/profile.mcap"))],
+    # ... and the files a command writes inside an output folder (here: MCAP logs)
+    *[("identity", (*cmd.split(" "), "{s}/" + folder), 2,
+       f"{name} exists and is an MCAP log; refusing to overwrite it")
+      for cmd, folder, name in (("paper --out", "paper", "summary.md"),
+                                ("paper --out", "paper_link", "summary.md"),
+                                ("study bending --out", "bending", "summary.md"),
+                                ("validate --fmu {fmu} --speeds 160 --tracks good --out",
+                                 "validate", "validation.md"),
+                                ("sweep --fmu {fmu} --speeds 100 --out", "sweep",
+                                 "results.csv"))],
+
+    # -- symbolic link loops, as inputs and as outputs: exit 2, one line
+    *[("loop", tuple(argv.split(" ")), 2, "is a loop of symbolic links")
+      for argv in ("wz {s}/loop.mcap", "wz {w}/good.mcap --csv {s}/loop.csv",
+                   "wz {w}/good.mcap --annotate {s}/loop.mcap",
+                   "wz {w}/good.mcap --csv {s}/loop/x.csv",
+                   "simulate --fmu {s}/loop.fmu --out {w}/x.mcap",
+                   "simulate --fmu {fmu} --out {s}/loop.mcap",
+                   "simulate --fmu {fmu} --out {w}/x.mcap --track-profile {s}/loop.csv",
+                   "convert {s}/loop.csv --out {w}/c.mcap", "convert {w}/table.csv --out "
+                   "{s}/loop.mcap", "track synth --out {s}/loop.csv",
+                   "track analyse {s}/loop.csv", "reference --track-profile {s}/loop.csv",
+                   "paper --out {s}/loop", "study bending --out {s}/loop",
+                   "sweep --speeds 100 --fmu {fmu} --out {s}/loop",
+                   "sweep --speeds 100 --fmu {s}/loop.fmu --out {w}/s",
+                   "validate --speeds 160 --tracks good --fmu {s}/loop.fmu --out {w}/v",
+                   "build-fmu --out {s}/loop.fmu")],
+
+    # -- a path with a newline stays on the one line, quoted
+    ("message", ("wz", "{s}/bad\nname.mcap"), 2, "not an MCAP file"),
+    ("message", ("wz", "{w}/good.mcap", "--csv", "{s}/log\nwith newline.mcap"), 2,
+     "log\\nwith newline.mcap' exists and is an MCAP log"),
+    ("message", ("convert", "{s}/no\nsuch.csv", "--out", "{w}/c.mcap"), 2,
+     "no\\nsuch.csv' does not exist"),
+    ("message", ("track", "synth", "--out", "{s}/a\nb.txt"), 2, "a\\nb.txt' must end in .csv"),
+
+    # -- a file output whose name ends in a slash is a folder, never a file of that name
+    *[("slash", (*cmd.split(" "), "{s}/newdir/"), 2, "newdir/ names a folder; give a file name")
+      for cmd in ("convert {w}/table.csv --out", "simulate --fmu {fmu} --out",
+                  "track synth --out", "wz {w}/good.mcap --csv", "wz {w}/good.mcap --annotate")],
+]
+
+
+def _devices() -> dict:
+    """/dev/null and /dev/full as they are: still the same device nodes."""
+    return {name: (os.lstat(name).st_mode, os.lstat(name).st_rdev, os.lstat(name).st_ino)
+            for name in ("/dev/null", "/dev/full")}
+
+
+def _check_line20(code, err, expected_code, command, message):
+    """_check_one_line, for a command whose argparse errors name a subcommand too
+    ("railride track synth: error: ...")."""
+    assert code == expected_code, err
+    assert err.endswith("\n") and err.count("\n") == 1, err
+    assert "Traceback" not in err and "internal error" not in err, err
+    assert err.startswith(f"railride {command}"), err
+    assert message in err, err
+
+
+def _argv20(argv, ws: Path, sp: Path) -> list[str]:
+    """The words of a case, {w}, {s} and {fmu} filled in (one word may hold a newline)."""
+    return [word.format(w=ws, s=sp, fmu=ws / "v.fmu") for word in argv]
+
+
+@pytest.mark.parametrize("case", CASES_20, ids=[f"{c[0]}: " + " ".join(
+    a.replace("{w}/", "").replace("{s}/", "").replace("{fmu}", "v.fmu").replace("\n", "\\n")
+    for a in c[1])[:90] for c in CASES_20])
+def test_special_files_links_loops_and_names_are_refused_in_one_line(ws, sp, capsys, _no_hang,
+                                                                     case):
+    _, argv, code, message = case
+    argv = _argv20(argv, ws, sp)
+    before = (_kind_snapshot(ws), _kind_snapshot(sp), _devices())
+    got, _, err = _run(capsys, argv)
+    _check_line20(got, err, code, argv[0], message)
+    assert (_kind_snapshot(ws), _kind_snapshot(sp), _devices()) == before
+
+
+def test_proc_self_fd_of_a_pipe_is_refused_and_never_read(ws, capsys, _no_hang):
+    """/proc/self/fd/N of a pipe whose reader is this process: reading its first bytes to learn
+    its kind would wait for ever."""
+    read, write = os.pipe()
+    try:
+        for argv in (["wz", ws / "good.mcap", "--csv", f"/proc/self/fd/{write}"],
+                     ["wz", ws / "good.mcap", "--annotate", f"/proc/self/fd/{read}"],
+                     ["simulate", "--fmu", ws / "v.fmu", "--out", f"/proc/self/fd/{write}"],
+                     ["convert", ws / "table.csv", "--out", f"/proc/self/fd/{write}"],
+                     ["wz", f"/proc/self/fd/{read}"]):
+            code, _, err = _run(capsys, argv)
+            _check_line20(code, err, 2, argv[0], "is a FIFO (named pipe), not a regular file")
+    finally:
+        os.close(read)
+        os.close(write)
+
+
+def test_demo_refuses_fifos_where_its_log_and_plot_go(tmp_path, capsys, monkeypatch, built_fmu,
+                                                      _no_hang):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "artifacts" / "demo").mkdir(parents=True)
+    shutil.copy(built_fmu, tmp_path / "artifacts" / "RailVehicle.fmu")
+    for name in ("demo.mcap", "demo.png"):
+        os.mkfifo(tmp_path / "artifacts" / "demo" / name)
+        code, _, err = _run(capsys, ["demo"])
+        _check_line20(code, err, 2, "demo", f"artifacts/demo/{name} is a FIFO (named pipe)")
+        os.unlink(tmp_path / "artifacts" / "demo" / name)
+    assert sorted(p.name for p in (tmp_path / "artifacts").rglob("*")) == ["RailVehicle.fmu",
+                                                                          "demo"]
+
+
+def test_a_file_written_by_name_never_replaces_a_log_or_a_special_file(ws, tmp_path, _no_hang):
+    """The check right before the rename of every file but a log, which also covers the files a
+    command writes into its folder under names that no check up front lists (the paper's
+    figures): a log or a FIFO there is refused, kept, and no temporary file is left."""
+    import re
+
+    from railride.errors import UserError
+    from railride.files import write_text
+
+    shutil.copy(ws / "good.mcap", tmp_path / "fig4.png")
+    os.mkfifo(tmp_path / "fig5.png")
+    before = _kind_snapshot(tmp_path)
+    for name, what in (("fig4.png", "exists and is an MCAP log"),
+                       ("fig5.png", "is a FIFO (named pipe), not a regular file")):
+        with pytest.raises(UserError, match=re.escape(f"{name} {what}")):
+            write_text(tmp_path / name, "a figure")
+    assert _kind_snapshot(tmp_path) == before
+
+
+# -- one writer per output
+
+def _held_log(path: Path) -> RideLogWriter:
+    """A writer of ``path`` in the middle of its run (another run, for the command under test)."""
+    log = RideLogWriter(path, 1.0 / FS)
+    log.start()
+    log.add_metadata("railride.run", {"writer": "the first"})
+    log.write_samples(0, _ride_samples(1.0))
+    log.flush()
+    return log
+
+
+@pytest.mark.parametrize("command", [
+    "simulate --fmu {fmu} --quiet --duration-s 1 --out {out}",
+    "convert {w}/table.csv --quiet --out {out}",
+    "track synth --length-m 100 --out {out}",
+    "wz {w}/good.mcap --annotate {out}",
+])
+def test_a_second_writer_of_a_log_is_refused_naming_the_first(ws, tmp_path, capsys, command):
+    """While a log is being written, every MCAP writer refuses it in one line naming the file
+    and the pid of its writer (this process here), and the first run's log is left whole."""
+    out = tmp_path / "busy.mcap"
+    first = _held_log(out)
+    try:
+        argv = command.format(w=ws, fmu=ws / "v.fmu", out=out).split(" ")
+        code, _, err = _run(capsys, argv)
+        _check_line20(code, err, 2, argv[0], f"{out} is being written by another process "
+                                             f"(pid {os.getpid()})")
+    finally:
+        first.finish()
+    log = read_log(out)  # the first run's, finished and indexed
+    assert log.metadata["railride.run"] == {"writer": "the first"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["busy.mcap"]
+
+
+def test_two_simulate_runs_into_one_log(runs, tmp_path, capsys):
+    """The issue's case: a second simulate into the --out of a running one is refused with the
+    first one's pid; the first, stopped by SIGTERM, leaves its whole log."""
+    out = tmp_path / "sim.mcap"
+    fmu = runs / "artifacts" / "RailVehicle.fmu"
+    first = _spawn(["simulate", "--fmu", fmu, "--out", out, "--duration-s", "3000", "--quiet"],
+                   runs, tmp_path)
+    try:
+        _when(lambda: out.exists() and out.stat().st_size > 100_000, first)
+        code, _, err = _run(capsys, ["simulate", "--fmu", fmu, "--out", out, "--duration-s", "1"])
+        _check_line20(code, err, 2, "simulate", f"{out} is being written by another process "
+                                                f"(pid {first.pid})")
+    finally:
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=120)
+    assert first.returncode == 130
+    assert "interrupted by SIGTERM" in read_log(out).metadata["railride.stop"]["reason"]
+
+
+def test_a_second_build_fmu_into_one_file_is_refused(tmp_path, capsys):
+    import fcntl
+
+    out = tmp_path / "x.fmu"
+    with open(out, "wb") as first:  # what a first build-fmu holds while it builds
+        fcntl.flock(first, fcntl.LOCK_EX)
+        code, _, err = _run(capsys, ["build-fmu", "--out", out])
+    _check_line20(code, err, 2, "build-fmu", f"{out} is being written by another process "
+                                             f"(pid {os.getpid()})")
+    assert out.read_bytes() == b"" and list(tmp_path.iterdir()) == [out]
+
+
+def test_a_failed_build_fmu_leaves_no_placeholder(tmp_path, capsys, monkeypatch):
+    """The lock of build-fmu creates --out when it is missing; a build that fails removes it."""
+    from railride.errors import RunError
+
+    def fail(out):
+        raise RunError("the compiler is gone")
+
+    monkeypatch.setattr("railride.cli.build_fmu.build_fmu", fail)
+    code, _, err = _run(capsys, ["build-fmu", "--out", tmp_path / "new" / "x.fmu"])
+    _check_line20(code, err, 1, "build-fmu", "the compiler is gone")
+    assert list((tmp_path / "new").iterdir()) == []
+
+
+# -- a full disk under every MCAP writer, and on stdout
+
+def test_a_full_disk_under_every_mcap_writer_finishes_the_log_and_names_it(runs, tmp_path):
+    """Under a file-size limit each MCAP writer fails (exit 1) in one line naming its log,
+    which is finished and indexed with what fits; stdout on /dev/full is named as stdout."""
+    w, tmp = runs, tmp_path / "tmp"
+    tmp.mkdir()
+    limit = 60_000  # a few chunks of each log
+    jobs = {
+        "track": (["track", "synth", "--out", tmp_path / "p.mcap"], tmp_path / "p.mcap"),
+        "convert": (["convert", w / "long.csv", "--out", tmp_path / "c.mcap", "--quiet"],
+                    tmp_path / "c.mcap"),
+        "wz": (["wz", w / "long.mcap", "--annotate", tmp_path / "a.mcap"], tmp_path / "a.mcap"),
+    }
+    processes = {name: _spawn(argv, w, tmp, limit) for name, (argv, _) in jobs.items()}
+    for name, process in processes.items():
+        _, err = process.communicate(timeout=300)
+        log = jobs[name][1]
+        assert process.returncode == 1, (name, err)
+        assert err.count("\n") == 1 and "Traceback" not in err, (name, err)
+        assert f"cannot write {log}: File too large" in err, (name, err)
+        assert "File too large" in read_log(log).metadata["railride.stop"]["reason"]
+        assert log.stat().st_size <= limit
+    assert not _temporaries(tmp, tmp_path)
+
+
+def test_stdout_on_a_full_disk_is_named(tmp_path):
+    with open("/dev/full", "w") as full:
+        process = subprocess.run([sys.executable, "-m", "railride", "reference", "--speeds",
+                                  "20:300:1", "--json"], stdout=full, stderr=subprocess.PIPE,
+                                 text=True, cwd=tmp_path, timeout=300)
+    assert process.returncode == 1
+    assert process.stderr == "railride reference: error: cannot write stdout: No space left on " \
+                             "device\n"
