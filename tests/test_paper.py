@@ -163,6 +163,8 @@ def test_write_paper_writes_every_figure_table_and_a_summary_from_the_numbers(tm
     assert lines[2].startswith("no comparison.md")  # the small grid's study skips it
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in files)
     names = {f.name for f in files}
+    # the names the command checks before it starts are the figures it writes
+    assert {name for name in names if name.endswith(".png")} == set(paper.figure_names())
     for index, fig_speed in (("quality", 5), ("comfort", 6)):
         for method, norm in paper.FIGURE_READINGS:
             suffix = f"{index}_{method}_{norm}.png"

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from railride.cli.args import add_track_arguments, track_a
 from railride.files import check_output_dir
-from railride.studies.paper import DEFAULT_OUT, TABLE_FILES, write_paper
+from railride.studies.paper import DEFAULT_OUT, TABLE_FILES, figure_names, write_paper
 from railride.studies.paper_comparison import COMPARISON_FILES
 from railride.studies.paper_readings import SEARCH_FILES
 from railride_model.track import TRACK_QUALITY_A
@@ -45,8 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     a = track_a(args)
-    check_output_dir(args.out, "--out", names=[*TABLE_FILES.values(), "summary.md",
-                                               *SEARCH_FILES.values(), *COMPARISON_FILES.values()])
+    check_output_dir(args.out, "--out", names=[*TABLE_FILES.values(), *figure_names(),
+                                               "summary.md", *SEARCH_FILES.values(),
+                                               *COMPARISON_FILES.values()])
     started = time.perf_counter()
     study, files = write_paper(args.out, a)
     quality = {v: k for k, v in TRACK_QUALITY_A.items()}.get(a, "custom")

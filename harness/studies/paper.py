@@ -424,6 +424,22 @@ def _curve_rows(grid: StudyGrid):
     return [(v, speeds.index(v)) for v in grid.curve_speeds_kmh if v in speeds]
 
 
+def figure_names() -> list[str]:
+    """The names of the figures :func:`write_figures` writes, for the checks before a run."""
+    names = []
+    for index in INDICES:
+        for method, norm in FIGURE_READINGS:
+            suffix = _suffix(index, method, norm)
+            names += [f"fig4_wz_along_carbody_{suffix}.png",
+                      f"{'fig5' if index == 'quality' else 'fig6'}_wz_vs_speed_{suffix}.png"]
+            names += [f"fig{number if index == 'quality' else number + 1}_wz_vs_zeta_{table}_"
+                      f"{suffix}.png" for table, number in (("secondary", 7), ("primary", 9))]
+    names += [f"{name}_optimal_zeta_{table}_{method}.png"
+              for table, name in (("secondary", "table5"), ("primary", "table6"))
+              for method in FIGURE_METHODS]
+    return names + ["fig_geometric_filtering.png"]
+
+
 def write_figures(study: Study, filtering: GeometricFiltering, out: Path) -> list[Path]:
     """Figs. 4-10 for each index and figure reading, and the optimum and filter figures."""
     plt = pyplot()
