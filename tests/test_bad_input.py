@@ -803,6 +803,8 @@ def sp(tmp_path_factory, ws):
         (s / f"{folder}_fifo").mkdir()
         os.mkfifo(s / f"{folder}_fifo" / name)
     (s / "paper_link").symlink_to(s / "paper")
+    (s / "paper_figure").mkdir()
+    shutil.copy(ws / "good.mcap", s / "paper_figure" / "fig_geometric_filtering.png")
     (s / "bad\nname.mcap").write_text("not a log\n")
     shutil.copy(ws / "good.mcap", s / "log\nwith newline.mcap")
     return s
@@ -857,6 +859,7 @@ CASES_20 = [
        f"{name} exists and is an MCAP log; refusing to overwrite it")
       for cmd, folder, name in (("paper --out", "paper", "summary.md"),
                                 ("paper --out", "paper_link", "summary.md"),
+                                ("paper --out", "paper_figure", "fig_geometric_filtering.png"),
                                 ("study bending --out", "bending", "summary.md"),
                                 ("validate --fmu {fmu} --speeds 160 --tracks good --out",
                                  "validate", "validation.md"),
