@@ -805,6 +805,8 @@ def sp(tmp_path_factory, ws):
     (s / "paper_link").symlink_to(s / "paper")
     (s / "paper_figure").mkdir()
     shutil.copy(ws / "good.mcap", s / "paper_figure" / "fig_geometric_filtering.png")
+    (s / "devices").symlink_to("/dev")  # a symbolic link to a folder of devices
+    os.link(ws / "table.csv", s / "hard_table.mcap")
     (s / "bad\nname.mcap").write_text("not a log\n")
     shutil.copy(ws / "good.mcap", s / "log\nwith newline.mcap")
     return s
@@ -846,6 +848,13 @@ CASES_20 = [
                    "reference --track-profile {s}/pipe.csv", "track analyse {s}/pipe.csv "
                    "--plot {w}/a.png")],
     ("special", ("wz", "/dev/null"), 2, "/dev/null is a character device"),
+    *[("special", (*cmd.split(" "), "{s}/devices/null"), 2, "devices/null is a character device")
+      for cmd in ("wz {w}/good.mcap --csv", "convert {w}/table.csv --out",
+                  "simulate --fmu {fmu} --out")],
+    *[("special", tuple(argv.split(" ")), 2, "pipe.fmu is not a file")
+      for argv in ("simulate --fmu {s}/pipe.fmu --out {w}/x.mcap",
+                   "validate --speeds 160 --tracks good --fmu {s}/pipe.fmu --out {w}/v",
+                   "sweep --speeds 100 --fmu {s}/pipe.fmu --out {w}/s")],
 
     # -- every input against every output, by file identity
     *[("identity", ("simulate", "--fmu", "{fmu}", "--track-profile", profile, "--out", out), 2,
@@ -854,6 +863,9 @@ CASES_20 = [
                            ("{w}/profile.csv", "{s}/soft_profile.mcap"),
                            ("{s}/profile.mcap", "{s}/hard_profile2.mcap"),
                            ("{s}/hard_profile2.mcap", "{s}/profile.mcap"))],
+    *[("identity", tuple(argv.split(" ")), 2, "an output must not overwrite an input")
+      for argv in ("convert {w}/table.csv --out {s}/hard_table.mcap",
+                   "wz {w}/table.csv --annotate {s}/hard_table.mcap")],
     # ... and the files a command writes inside an output folder (here: MCAP logs)
     *[("identity", (*cmd.split(" "), "{s}/" + folder), 2,
        f"{name} exists and is an MCAP log; refusing to overwrite it")
