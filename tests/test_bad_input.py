@@ -803,6 +803,8 @@ def sp(tmp_path_factory, ws):
         (s / f"{folder}_fifo").mkdir()
         os.mkfifo(s / f"{folder}_fifo" / name)
     (s / "paper_link").symlink_to(s / "paper")
+    (s / "paper_loop").mkdir()
+    (s / "paper_loop" / "summary.md").symlink_to("summary.md")
     (s / "paper_figure").mkdir()
     shutil.copy(ws / "good.mcap", s / "paper_figure" / "fig_geometric_filtering.png")
     (s / "devices").symlink_to("/dev")  # a symbolic link to a folder of devices
@@ -889,7 +891,8 @@ CASES_20 = [
                    "convert {s}/loop.csv --out {w}/c.mcap", "convert {w}/table.csv --out "
                    "{s}/loop.mcap", "track synth --out {s}/loop.csv",
                    "track analyse {s}/loop.csv", "reference --track-profile {s}/loop.csv",
-                   "paper --out {s}/loop", "study bending --out {s}/loop",
+                   "paper --out {s}/loop", "paper --out {s}/paper_loop",
+                   "study bending --out {s}/loop",
                    "sweep --speeds 100 --fmu {fmu} --out {s}/loop",
                    "sweep --speeds 100 --fmu {s}/loop.fmu --out {w}/s",
                    "validate --speeds 160 --tracks good --fmu {s}/loop.fmu --out {w}/v",
@@ -961,7 +964,7 @@ def test_proc_self_fd_of_a_pipe_is_refused_and_never_read(ws, capsys, _no_hang):
         os.close(write)
 
 
-def test_demo_refuses_fifos_where_its_log_and_plot_go(tmp_path, capsys, monkeypatch, built_fmu,
+def test_demo_refuses_fifos_and_link_loops_where_its_log_and_plot_go(tmp_path, capsys, monkeypatch, built_fmu,
                                                       _no_hang):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "artifacts" / "demo").mkdir(parents=True)
@@ -970,6 +973,10 @@ def test_demo_refuses_fifos_where_its_log_and_plot_go(tmp_path, capsys, monkeypa
         os.mkfifo(tmp_path / "artifacts" / "demo" / name)
         code, _, err = _run(capsys, ["demo"])
         _check_line20(code, err, 2, "demo", f"artifacts/demo/{name} is a FIFO (named pipe)")
+        os.unlink(tmp_path / "artifacts" / "demo" / name)
+        (tmp_path / "artifacts" / "demo" / name).symlink_to(name)
+        code, _, err = _run(capsys, ["demo"])
+        _check_line20(code, err, 2, "demo", f"artifacts/demo/{name} is a loop of symbolic links")
         os.unlink(tmp_path / "artifacts" / "demo" / name)
     assert sorted(p.name for p in (tmp_path / "artifacts").rglob("*")) == ["RailVehicle.fmu",
                                                                           "demo"]
