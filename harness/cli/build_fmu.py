@@ -21,14 +21,13 @@ FMU goes to artifacts/RailVehicle.fmu, where the other commands look for it.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from railride.files import check_output_file
+from railride.files import check_output_file, file_argument, hold_output
 from railride.fmi.build import DEFAULT_FMU, build_fmu, source_hash
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=DEFAULT_FMU, metavar="PATH.fmu",
+    parser.add_argument("--out", type=file_argument, default=DEFAULT_FMU, metavar="PATH.fmu",
                         help=f"where to write the FMU, a file ending in .fmu (default "
                              f"{DEFAULT_FMU}); an FMU there is replaced")
     parser.add_argument("--machine-bound", action="store_true",
@@ -39,7 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out", kind="zip", suffixes=(".fmu",))
-    path = build_fmu(args.out, runtime="machine" if args.machine_bound else "bundled")
+    # the build renames a complete FMU over --out; the lock on --out refuses a second build-fmu
+    # into it while this one runs
+    with hold_output(args.out):
+        path = build_fmu(args.out, runtime="machine" if args.machine_bound else "bundled")
     kind = "machine-bound" if args.machine_bound else "self-contained"
     print(f"built {path} ({kind}, model sources {source_hash()})")
     return 0
