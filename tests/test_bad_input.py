@@ -568,12 +568,16 @@ def _temporaries(tmpdir: Path, *outputs: Path) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory, built_fmu):
+def runs(tmp_path_factory):
     """A working folder with the default FMU in place (no command rebuilds it), a long log for
-    wz and a long table for convert."""
+    wz and a long table for convert. The FMU is machine-bound, the same sources as the default:
+    the file-size limits below must let a command extract it, and the self-contained FMU
+    carries a 25 MB OpenBLAS."""
+    from railride.fmi.build import build_fmu
+
     w = tmp_path_factory.mktemp("runs")
     (w / "artifacts").mkdir()
-    shutil.copy(built_fmu, w / "artifacts" / "RailVehicle.fmu")
+    build_fmu(w / "artifacts" / "RailVehicle.fmu", native=True, runtime="machine")
     _write_log(w / "long.mcap", _ride_samples(900.0))
     t = np.arange(400_000) / 500.0
     np.savetxt(w / "long.csv", np.column_stack([t, 0.1 * np.sin(2 * np.pi * 1.3 * t)]),

@@ -179,17 +179,26 @@ def _fix_model_description(text: str, tag: str, needs_execution_tool: bool) -> t
 
 
 def write_reproducible_zip(entries: dict[str, bytes], out: Path) -> None:
-    """A zip of ``entries`` in name order with fixed times and permissions."""
-    tmp = out.with_name(out.name + ".partial")
-    with zipfile.ZipFile(tmp, "w") as z:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=_ZIP_TIME)
-            info.create_system = 3
-            executable = name.startswith("binaries/") or name.endswith(".so")
-            info.external_attr = (0o755 if executable else 0o644) << 16
-            info.compress_type = zipfile.ZIP_DEFLATED
-            z.writestr(info, entries[name], compresslevel=6)
-    os.replace(tmp, out)
+    """A zip of ``entries`` in name order with fixed times and permissions, written to a
+    temporary file of its own beside ``out`` and renamed when complete (two processes
+    building one FMU at once each rename a whole one)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
+    try:
+        with os.fdopen(fd, "wb") as stream, zipfile.ZipFile(stream, "w") as z:
+            for name in sorted(entries):
+                info = zipfile.ZipInfo(name, date_time=_ZIP_TIME)
+                info.create_system = 3
+                executable = name.startswith("binaries/") or name.endswith(".so")
+                info.external_attr = (0o755 if executable else 0o644) << 16
+                info.compress_type = zipfile.ZIP_DEFLATED
+                z.writestr(info, entries[name], compresslevel=6)
+        umask = os.umask(0o022)  # mkstemp makes 0600; a file written as usual follows the umask
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, out)
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 def _package_entries(source: Path, prefix: str) -> dict[str, bytes]:
