@@ -1075,7 +1075,7 @@ def test_a_failed_build_fmu_leaves_no_placeholder(tmp_path, capsys, monkeypatch)
     """The lock of build-fmu creates --out when it is missing; a build that fails removes it."""
     from railride.errors import RunError
 
-    def fail(out):
+    def fail(out, **options):
         raise RunError("the compiler is gone")
 
     monkeypatch.setattr("railride.cli.build_fmu.build_fmu", fail)
