@@ -12,6 +12,7 @@ from collections.abc import Mapping
 
 from .parameters import UNITS, ParameterError, VehicleParameters, check_bending_frequency
 from .simulation import VehicleSimulator, make_track
+from .vehicle import VehicleModel
 from .track import FRA_DEFAULT_CLASS, SPECTRA, Spectrum, make_spectrum
 
 #: FMI parameter name -> (VehicleParameters field, description)
@@ -49,6 +50,7 @@ def vehicle_from_values(values: Mapping[str, object]) -> VehicleParameters:
     try:
         params = VehicleParameters(**{field: values[name] for name, (field, _) in
                                       VEHICLE_VARIABLES.items() if name in values})
+        VehicleModel(params)  # its rates (check_rates), with the FMI names of its parameters
     except ParameterError as exc:
         raise ParameterError(fmi_name.get(exc.name, exc.name), exc.value, exc.unit,
                              exc.constraint) from None

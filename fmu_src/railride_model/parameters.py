@@ -111,6 +111,7 @@ class VehicleParameters:
                                     _NON_NEGATIVE[f.name])
             else:
                 _check_positive(f.name, getattr(self, f.name), UNITS[f.name])
+            _check_magnitude(f.name, getattr(self, f.name))
         if self.bogie_wheelbase >= self.carbody_wheelbase:
             raise ParameterError(
                 "bogie_wheelbase", self.bogie_wheelbase, "m",
@@ -233,6 +234,30 @@ def check_bending_frequency(name: str, value) -> float:
         raise ParameterError(name, value, "Hz", f"from 0 (rigid carbody) to "
                              f"{MAX_BENDING_FREQUENCY_HZ:g} Hz, a carbody's first bending mode")
     return float(value)
+
+
+#: how far from its reference value (:data:`REFERENCE`) a field may lie, either way [-]. Within
+#: it every product the model forms (k a_c^2 / J_c, m_v (2 pi f_v)^2, the Maxwell rate k_s / c,
+#: the matrices' sums) lies between 1e-60 and 1e60 in magnitude, whatever the combination, so
+#: nothing overflows or underflows (doubles reach 1e308); the physically meaningful combinations are narrower still
+#: and are checked on the vehicle's rates (:func:`railride_model.vehicle.check_rates`).
+MAGNITUDE_FACTOR = 1e9
+
+#: the value a field is measured against: its Table 4 default, or for the fields whose default
+#: 0 switches their model off, a typical value of theirs (a 10 Hz bending mode, 5 MN/m mounts)
+REFERENCE = {f.name: f.default for f in fields(VehicleParameters)} | {
+    "carbody_bending_frequency": 10.0, "secondary_damper_series_stiffness": 5e6}
+
+
+def _check_magnitude(name: str, value: float) -> None:
+    reference, unit = REFERENCE[name], "" if UNITS[name] == "1" else f" {UNITS[name]}"
+    low = 0.0 if name in _NON_NEGATIVE else reference / MAGNITUDE_FACTOR
+    high = reference * MAGNITUDE_FACTOR
+    if not low <= value <= high:
+        raise ParameterError(name, value, UNITS[name],
+                             f"from {low:.3g} to {high:.3g}{unit}, within a factor "
+                             f"{MAGNITUDE_FACTOR:.0e} of {reference:g}{unit} (beyond it the "
+                             f"model's products leave the floating-point range)")
 
 
 #: fields that may be zero, and what zero means

@@ -79,7 +79,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import VehicleParameters
+from .parameters import REFERENCE, UNITS, ParameterError, VehicleParameters
 
 #: degrees of freedom of the paper's rigid carbody model, in order
 RIGID_DOF_NAMES = (
@@ -203,6 +203,7 @@ class VehicleModel:
         self.n_states = 2 * n + len(self.maxwell)
         self.state_names = (tuple(self.dof_names) + tuple(f"{d}_rate" for d in self.dof_names)
                             + tuple(f"{e.name}_damper_force" for e in self.maxwell))
+        check_rates(self)
 
     @property
     def bending_modal_mass(self) -> float:
@@ -377,6 +378,93 @@ def axle_receptance(models, f_hz) -> np.ndarray:
         dyn = dyn + g_m @ relax[..., :n]
         rhs = rhs - g_m @ relax[..., n:]
     return np.linalg.solve(dyn, rhs)
+
+
+#: the rates of a coordinate's stiffness over its inertia, sqrt(K_ii / M_ii), the vehicle may
+#: have [rad/s]. Below 1e-2 rad/s the static deflection under the body's weight, g / omega^2,
+#: exceeds 98 km: such a suspension carries nothing; above 1e4 rad/s (1.6 kHz) it is under
+#: 0.1 um: a rigid joint, far above what Wz (0.5-30 Hz) or any sample rate of the harness sees.
+#: The span of 1e6 keeps the condition of the mass-normalised stiffness matrix, (max/min)^2,
+#: under 1e12, so that the quasi-static start (K q = K_u eta) keeps 4 of its 16 digits.
+STIFFNESS_RATES = (1e-2, 1e4)
+#: the most a damping rate (C_ii / M_ii, a Maxwell damper's k_s / c, a bending mode's
+#: 2 zeta omega) may be [1/s]: at the longest step, 1/60 s, the discretisation's matrix
+#: exponential then has a norm under 2e4, which its scaling and squaring takes in 15 squarings
+#: (each costs an ulp); a damping rate of 1e6 / s relaxes within a microsecond, far below any
+#: step, so a faster one changes nothing the harness can see.
+MAX_DAMPING_RATE = 1e6
+
+#: fields of VehicleParameters that raise (+1) or lower (-1) the stiffness and the damping rate
+#: of each coordinate: the culprit named when a rate is out of range
+_STIFFNESS_FIELDS = {
+    "carbody_bounce": {"secondary_stiffness": 1, "secondary_damper_series_stiffness": 1,
+                       "carbody_mass": -1},
+    "carbody_pitch": {"secondary_stiffness": 1, "secondary_damper_series_stiffness": 1,
+                      "carbody_wheelbase": 1, "carbody_pitch_inertia": -1},
+    "bogie_bounce": {"secondary_stiffness": 1, "secondary_damper_series_stiffness": 1,
+                     "primary_stiffness": 1, "bogie_mass": -1},
+    "bogie_pitch": {"primary_stiffness": 1, "bogie_wheelbase": 1, "bogie_pitch_inertia": -1},
+    BENDING_DOF_NAME: {"carbody_bending_frequency": 1, "secondary_stiffness": 1,
+                       "secondary_damper_series_stiffness": 1, "carbody_mass": -1},
+}
+_DAMPING_FIELDS = {
+    "carbody_bounce": {"secondary_damping": 1, "carbody_mass": -1},
+    "carbody_pitch": {"secondary_damping": 1, "carbody_wheelbase": 1, "carbody_pitch_inertia": -1},
+    "bogie_bounce": {"secondary_damping": 1, "primary_damping": 1, "bogie_mass": -1},
+    "bogie_pitch": {"primary_damping": 1, "bogie_wheelbase": 1, "bogie_pitch_inertia": -1},
+    BENDING_DOF_NAME: {"carbody_bending_damping_ratio": 1, "carbody_bending_frequency": 1,
+                       "secondary_damping": 1, "carbody_mass": -1},
+}
+
+
+def _culprit(params: VehicleParameters, signs: dict, direction: int) -> str:
+    """Of the fields that move a rate by ``signs``, the one furthest from its reference value in
+    the ``direction`` (+1: too fast, -1: too slow) the rate is out of range."""
+    def score(name):
+        value = getattr(params, name)
+        return -math.inf if value == 0 else direction * signs[name] * math.log(
+            value / REFERENCE[name])
+    return max(signs, key=score)
+
+
+def _refuse(params: VehicleParameters, signs: dict, direction: int, text: str):
+    name = _culprit(params, signs, direction)
+    raise ParameterError(name, getattr(params, name), UNITS[name],
+                         f"{'small' if direction > 0 else 'large'} enough that {text}")
+
+
+def check_rates(model: VehicleModel) -> None:
+    """ParameterError unless every rate of ``model`` lies where its discretisation and its
+    static solution stay meaningful (:data:`STIFFNESS_RATES`, :data:`MAX_DAMPING_RATE`); the
+    error names the parameter furthest from its reference value in the offending direction."""
+    p = model.params
+    mass = np.diag(model.M)
+    # at high frequency a Maxwell damper is its mounts: a spring k_s in parallel
+    mounts = sum((e.series_stiffness * e.g_q**2 for e in model.maxwell), np.zeros(model.n_dof))
+    static, fast = np.diag(model.K) / mass, (np.diag(model.K) + mounts) / mass
+    damping = np.diag(model.C) / mass
+    low, high = STIFFNESS_RATES
+    for i, dof in enumerate(model.dof_names):
+        key = dof.replace("front_", "").replace("rear_", "")
+        what = f"the {dof} coordinate's stiffness rate sqrt(K_ii / M_ii)"
+        if not math.sqrt(fast[i]) <= high:
+            _refuse(p, _STIFFNESS_FIELDS[key], 1, f"{what}, here {math.sqrt(fast[i]):.3g} "
+                    f"rad/s, is at most {high:g} rad/s (a stiffer joint is rigid: its static "
+                    f"deflection is under 0.1 um)")
+        if not math.sqrt(static[i]) >= low:
+            _refuse(p, _STIFFNESS_FIELDS[key], -1, f"{what}, here {math.sqrt(static[i]):.3g} "
+                    f"rad/s, is at least {low:g} rad/s (a softer suspension carries nothing: "
+                    f"its static deflection exceeds 98 km)")
+        if not damping[i] <= MAX_DAMPING_RATE:
+            _refuse(p, _DAMPING_FIELDS[key], 1, f"the {dof} coordinate's damping rate "
+                    f"C_ii / M_ii, here {damping[i]:.3g} 1/s, is at most {MAX_DAMPING_RATE:g} 1/s "
+                    f"(it relaxes within a microsecond, far below any step)")
+    for e in model.maxwell:
+        if not e.series_stiffness / e.damping <= MAX_DAMPING_RATE:
+            _refuse(p, {"secondary_damper_series_stiffness": 1, "secondary_damping": -1}, 1,
+                    f"the Maxwell damper's relaxation rate k_s / c, here "
+                    f"{e.series_stiffness / e.damping:.3g} 1/s, is at most "
+                    f"{MAX_DAMPING_RATE:g} 1/s (faster, it is the Kelvin-Voigt damper, 0)")
 
 
 def geometric_phases(axle_offsets, f_hz, speed) -> np.ndarray:
