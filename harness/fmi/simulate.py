@@ -49,6 +49,11 @@ EXIT_OK, EXIT_FMU_ERROR, EXIT_USER_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 #: Lowest sample rate: the Wz band reaches 30 Hz [Hz]
 MIN_SAMPLE_RATE_HZ = 60.0
+#: Highest sample rate [Hz]: log times are integer nanoseconds, so a step of 1 us is timed to
+#: 0.05 % (half a nanosecond); shorter steps would give the log a jittering, then a repeating,
+#: time base. (1 MHz is also far above anything the model's rates need, see
+#: railride_model.vehicle.STIFFNESS_RATES.)
+MAX_SAMPLE_RATE_HZ = 1e6
 
 #: Speed when neither --speed-kmh nor --set speed is given [km/h]
 DEFAULT_SPEED_KMH = 160.0
@@ -192,11 +197,20 @@ def check_speed_kmh(speed_kmh: float, what: str = "speed") -> float:
     return float(speed_kmh)
 
 
-def _check_run(config: SimulationConfig) -> None:
-    fs, duration = config.sample_rate_hz, config.duration_s
+def check_sample_rate(fs: float, what: str = "sample rate") -> float:
+    """``fs`` [Hz] if it is from :data:`MIN_SAMPLE_RATE_HZ` to :data:`MAX_SAMPLE_RATE_HZ`;
+    UserError naming ``what`` if not."""
     if not (math.isfinite(fs) and fs >= MIN_SAMPLE_RATE_HZ):
-        raise UserError(f"sample rate must be >= {MIN_SAMPLE_RATE_HZ:g} Hz to cover the 30 Hz "
+        raise UserError(f"{what} must be >= {MIN_SAMPLE_RATE_HZ:g} Hz to cover the 30 Hz "
                         f"band [Hz]; got {fs:g}")
+    if not fs <= MAX_SAMPLE_RATE_HZ:
+        raise UserError(f"{what} must be <= {MAX_SAMPLE_RATE_HZ:g} Hz, a step of at least 1 us "
+                        f"(log times are integer nanoseconds) [Hz]; got {fs:g}")
+    return float(fs)
+
+
+def _check_run(config: SimulationConfig) -> None:
+    fs, duration = check_sample_rate(config.sample_rate_hz), config.duration_s
     if not (math.isfinite(duration) and duration > 0):
         raise UserError(f"duration must be positive and finite [s]; got {duration:g}")
     end_ns = config.start_time_ns + round(duration * 1e9)
@@ -207,7 +221,7 @@ def _check_run(config: SimulationConfig) -> None:
         raise UserError(f"duration must end before 2262 (log times are int64 ns since the Unix "
                         f"epoch; the run starts {config.start_time_ns * 1e-9:.0f} s after 1970) "
                         f"[s]; got {duration:g}")
-    if config.n_steps < 1:
+    if not duration >= config.step_size_s:
         raise UserError(f"duration must last at least one step of {config.step_size_s:g} s [s]; "
                         f"got {duration:g}")
     check_output_file(config.out, "--out", kind="mcap", inputs=[("FMU", config.fmu)])

@@ -19,8 +19,8 @@ from railride.errors import RunError, UserError
 from railride.files import pyplot, save_figure
 from railride.fmi.runner import FmuRunner
 from railride.fmi.simulate import (
-    MIN_SAMPLE_RATE_HZ,
     SimulationConfig,
+    check_sample_rate,
     resolve_parameters,
     simulate,
 )
@@ -105,9 +105,7 @@ class RunSettings:
                             f"[s]; got {self.duration_s!r}")
         if not (np.isfinite(self.warm_up_s) and self.warm_up_s >= 0):
             raise UserError(f"--warm-up-s must be non-negative [s]; got {self.warm_up_s!r}")
-        if not (np.isfinite(self.sample_rate_hz) and self.sample_rate_hz >= MIN_SAMPLE_RATE_HZ):
-            raise UserError(f"--sample-rate-hz must be >= {MIN_SAMPLE_RATE_HZ:g} Hz to cover the "
-                            f"30 Hz band [Hz]; got {self.sample_rate_hz!r}")
+        check_sample_rate(self.sample_rate_hz, "--sample-rate-hz")
         steps = self.warm_up_s * self.sample_rate_hz
         if abs(steps - round(steps)) > 1e-6:
             raise UserError(f"--warm-up-s must be a whole number of steps of "
