@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -113,10 +114,16 @@ def track_profile(args: argparse.Namespace):
     """The profile of ``--track-profile``, read and checked; None without one."""
     if args.track_profile is None:
         return None
+    from railride.track.analysis import level_unit_warning
     from railride.track.profile import read_profile
 
-    return read_profile(args.track_profile, position=args.position_column,
-                        level=args.level_column, unit=args.profile_unit, topic=args.profile_topic)
+    profile = read_profile(args.track_profile, position=args.position_column,
+                           level=args.level_column, unit=args.profile_unit,
+                           topic=args.profile_topic)
+    warning = level_unit_warning(profile)
+    if warning:
+        print(f"railride {args.command}: warning: {warning}", file=sys.stderr)
+    return profile
 
 
 def parse_start_time(text: str) -> int:

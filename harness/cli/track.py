@@ -91,7 +91,7 @@ def _synth(args: argparse.Namespace) -> int:
 
 
 def _analyse(args: argparse.Namespace) -> int:
-    from railride.track.analysis import analyse_profile, write_psd_plot
+    from railride.track.analysis import analyse_profile, level_unit_warning, write_psd_plot
     from railride.track.profile import read_profile
 
     plot = args.plot or args.profile.with_name(args.profile.stem + "_psd.png")
@@ -102,6 +102,9 @@ def _analyse(args: argparse.Namespace) -> int:
     write_psd_plot(result, plot)
     for note in result.notes:
         print(f"railride track analyse: note: {note}", file=sys.stderr)
+    warning = level_unit_warning(profile, result.band_sd_m["D1"])
+    if warning:
+        print(f"railride track analyse: warning: {warning}", file=sys.stderr)
     if args.json:
         print(json.dumps({
             "profile": profile.source, "length_m": profile.length_m,

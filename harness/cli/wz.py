@@ -66,7 +66,7 @@ from railride.comfort.analysis import (
     write_csv,
     write_plot,
 )
-from railride.data.tables import is_table
+from railride.data.tables import is_table, unit_factor
 from railride.errors import UserError
 
 
@@ -128,6 +128,14 @@ def run(args: argparse.Namespace) -> int:
         def progress(done):
             bar.update(done - bar.n)
     table = is_table(args.log)
+    if args.topic is not None and not args.topic.strip():
+        raise UserError(f"--topic must name a topic (default {DEFAULT_TOPIC}); got "
+                        f"{args.topic!r}")
+    if args.unit is not None:
+        try:
+            unit_factor(args.unit, "acceleration")
+        except UserError as exc:
+            raise UserError(f"--unit: {exc}") from None
     if args.axes is not None and (args.fields or args.topic is not None):
         raise UserError("--axes names topics and fields itself; give it without --topic and "
                         "--field")

@@ -3,7 +3,7 @@
 :func:`convert_table` writes a table (:mod:`railride.data.tables`) as an MCAP log through the
 same writer as a simulation (:class:`railride.log.writer.RideLogWriter`): one topic whose
 messages carry every column as a named float64 field in SI units (accelerations in m/s², lengths
-in m; a unit railride does not know is kept as recorded and named), units in the schema comments
+in m; a unit railride does not know is refused, as `wz` refuses it), units in the schema comments
 and the channel metadata, and a "railride.source" metadata record of the file it came from
 (path, format, size, SHA-256, column mapping, time base, irregularities).  The log times are the
 table's own: a non-uniform or gapped time base is reported and written as it is, never
@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from railride import __version__
-from railride.data.tables import UNITS, Table, normalise_unit, read_table
+from railride.data.tables import Table, parse_unit, read_table, unit_factor
 from railride.errors import UserError
 from railride.files import check_input_file, check_output_file
 from railride.log.writer import RideLogWriter, float64_topic, open_log, ros2_field_name
@@ -64,21 +64,28 @@ class Conversion:
 def field_maps(table: Table, unit: str | None = None) -> list[FieldMap]:
     """Field name, unit and SI factor of every column of ``table``; ``unit`` for the columns
     that state none (refused where it contradicts a stated one)."""
+    if unit is not None:
+        try:
+            unit_factor(unit, "acceleration")  # --unit as wz reads it
+        except UserError as exc:
+            raise UserError(f"--unit: {exc}") from None
     maps, names = [], set()
     for column in table.columns:
         stated = table.unit_of(column, unit)
         if not stated:
             raise UserError(f"{table.path}: column {column!r} states no unit; give it in the "
                             f"header ('{column} [g]') or with --unit m/s2|g|cm/s2")
-        canonical = normalise_unit(stated)
-        quantity, factor = UNITS.get(canonical, (None, 1.0))
+        try:
+            canonical, quantity, factor = parse_unit(stated)
+        except UserError as exc:
+            raise UserError(f"{table.path}: column {column!r}: {exc}") from None
         name = base = ros2_field_name(column)
         k = 2
         while name in names:
             name, k = f"{base}_{k}", k + 1
         names.add(name)
         maps.append(FieldMap(name, column, canonical, factor,
-                             SI_UNITS[quantity] if quantity else canonical))
+                             SI_UNITS[quantity]))
     return maps
 
 
@@ -146,6 +153,7 @@ def convert_table(source: str | Path, out: str | Path, *, topic: str = DEFAULT_T
               "railride": __version__}
     if command:
         record["command"] = command
+    times_ns = None if uniform_step is not None else start_ns + table.times_ns(start_ns)
     out.parent.mkdir(parents=True, exist_ok=True)
     writer = RideLogWriter(out, uniform_step, topics=[log_topic], start_time_ns=start_ns)
     factors = np.array([m.factor for m in maps])
@@ -154,9 +162,6 @@ def convert_table(source: str | Path, out: str | Path, *, topic: str = DEFAULT_T
         for first in range(0, table.n_rows, BLOCK_ROWS):
             rows = slice(first, first + BLOCK_ROWS)
             values = np.column_stack([table.columns[m.column][rows] for m in maps]) * factors
-            times = None
-            if uniform_step is None:
-                times = start_ns + np.rint(table.base[rows] * 1e9).astype(np.int64)
-            log.write_samples(first, values, times)
+            log.write_samples(first, values, None if times_ns is None else times_ns[rows])
     return Conversion(out, topic, table.n_rows, float(table.base[-1] - table.base[0]),
                       tuple(maps), tuple(warnings))

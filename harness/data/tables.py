@@ -85,14 +85,22 @@ def normalise_unit(text: str) -> str:
     return _ALIASES.get(low, key)
 
 
-def unit_factor(unit: str, quantity: str) -> float:
-    """Factor from ``unit`` to SI for a quantity ("acceleration", "length", "time") [-]."""
+def parse_unit(unit: str, quantity: str | None = None) -> tuple[str, str, float]:
+    """``(canonical spelling, quantity, factor to SI)`` of ``unit``, the one parser of units
+    (``wz``, ``convert``, profiles); UserError for a unit :data:`UNITS` does not know, or one
+    not of ``quantity`` ("acceleration", "length", "time") when given."""
     canonical = normalise_unit(unit)
     kind, factor = UNITS.get(canonical, (None, None))
-    if kind != quantity:
-        known = ", ".join(u for u, (q, _) in UNITS.items() if q == quantity)
-        raise UserError(f"unit {unit!r} is not a unit of {quantity}; known: {known}")
-    return factor
+    if kind is None or (quantity is not None and kind != quantity):
+        known = ", ".join(u for u, (q, _) in UNITS.items() if quantity in (None, q))
+        what = f"a unit of {quantity}" if quantity else "a unit railride knows"
+        raise UserError(f"unit {unit!r} is not {what}; known: {known}")
+    return canonical, kind, factor
+
+
+def unit_factor(unit: str, quantity: str) -> float:
+    """Factor from ``unit`` to SI for a quantity ("acceleration", "length", "time") [-]."""
+    return parse_unit(unit, quantity)[2]
 
 
 def is_table(path: str | Path) -> bool:
@@ -203,6 +211,22 @@ class Table:
     @property
     def n_rows(self) -> int:
         return self.base.size
+
+    def times_ns(self, start_ns: int = 0, negative: bool = False) -> np.ndarray:
+        """The time base as int64 nanoseconds after ``start_ns`` (rounded to the nearest ns);
+        UserError for a time an int64 of nanoseconds cannot hold, or a negative one (a log
+        time, which starts at 0) unless ``negative``."""
+        low = (-2.0**63 if negative else 0.0) - start_ns
+        high = 2.0**63 - start_ns
+        ns = self.base * 1e9
+        outside = np.flatnonzero(~((ns >= low) & (ns < high)))
+        if outside.size:
+            i = int(outside[0])
+            after = f" after the start, {start_ns} ns since the Unix epoch," if start_ns else ""
+            raise UserError(f"{self.path}: times must be from {low * 1e-9:.4g} to "
+                            f"{high * 1e-9:.4g} s{after} (log times are int64 nanoseconds) "
+                            f"[s]; got {self.base[i]:.9g} s at data row {i + 1}")
+        return np.rint(ns).astype(np.int64)
 
     def column(self, name: str) -> np.ndarray:
         """The column ``name`` as recorded; UserError naming the columns if there is none."""

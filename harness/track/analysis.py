@@ -38,6 +38,11 @@ from railride_model.track import (
 
 #: EN 13848 wavelength bands of the longitudinal level [m]
 EN13848_BANDS_M = {"D1": (3.0, 25.0), "D2": (25.0, 70.0)}
+#: largest standard deviation of the level in D1 a real track has [m]: three times that of the
+#: roughest standard spectrum railride knows (FRA class 1, 8.54 mm; ORE B176 poor 2.96 mm), above
+#: any track EN 13848-6 classifies; a profile beyond it is most likely in a smaller unit than
+#: its header states
+MAX_PLAUSIBLE_D1_SD_M = 0.025
 #: wavelengths over which a profile is compared with the standard spectra [m]
 COMPARISON_M = (3.0, 70.0)
 #: Welch segments: at least this many of the longest compared wavelength [-]
@@ -165,6 +170,23 @@ def analyse_profile(profile: Profile) -> ProfileAnalysis:
              for name, (lo, hi) in EN13848_BANDS_M.items()}))
     ore_fit_a = float(10 ** np.mean(log_ratio(OreB176(1.0))))
     return ProfileAnalysis(profile, psd, segment, band_sd, candidates, ore_fit_a, notes)
+
+
+def level_unit_warning(profile: Profile, d1_sd_m: float | None = None) -> str | None:
+    """A warning when the profile's D1 standard deviation (``d1_sd_m`` if known) [m] is beyond
+    :data:`MAX_PLAUSIBLE_D1_SD_M`, naming the unit its levels are most likely in; else None."""
+    if d1_sd_m is None:
+        lo, hi = EN13848_BANDS_M["D1"]
+        d1_sd_m = math.sqrt(estimate_psd(profile)[0].variance(2 * np.pi / hi, 2 * np.pi / lo))
+    if not d1_sd_m > MAX_PLAUSIBLE_D1_SD_M:
+        return None
+    # the unit that puts it closest (in ratio) to a typical track, 2 mm
+    unit, factor = min((("mm", 1e-3), ("cm", 1e-2)), key=lambda u: abs(math.log(
+        d1_sd_m * u[1] / 2e-3)))
+    return (f"{profile.source}: the level's standard deviation in D1 (3-25 m) is {d1_sd_m:.3g} m, "
+            f"beyond any track's (at most {1e3 * MAX_PLAUSIBLE_D1_SD_M:g} mm); the levels are "
+            f"likely in {unit} (D1 {d1_sd_m * factor * 1e3:.3g} mm): state the unit in the header "
+            f"or give --profile-unit {unit}")
 
 
 def write_psd_plot(analysis: ProfileAnalysis, path) -> None:

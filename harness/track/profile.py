@@ -35,6 +35,12 @@ from railride.track import PROFILE_FIELDS, PROFILE_TOPIC
 
 #: level column names looked for in a table, compared without case and unit
 LEVEL_NAMES = ("level", "z", "longitudinal_level", "vertical", "profile", "height")
+#: units a track level may be stated in (a level in km is a unit slip, not a track)
+LEVEL_UNITS = ("m", "mm", "cm")
+#: largest level a profile may hold [m]: railways run between about -400 m (the Dead Sea) and
+#: 5100 m (the Tanggula pass) above sea level, so a level beyond 10 km from its reference is no
+#: track's (a unit slip, or garbage); the model itself would take it, being linear
+MAX_LEVEL_M = 1e4
 #: top of the Wz band: the spacing must give two samples per wavelength at this frequency [Hz]
 BAND_TOP_HZ = 30.0
 #: FMU inputs of the external track, in the order of :meth:`AxleInputs.values` columns
@@ -74,6 +80,11 @@ class Profile:
             raise UserError(f"{self.source}: the level has a missing or non-finite value at "
                             f"position {p[i]:.9g} m (sample {i + 1}); a profile with gaps is "
                             "not filled in")
+        if not np.abs(z).max() <= MAX_LEVEL_M:
+            i = int(np.argmax(np.abs(z)))
+            raise UserError(f"{self.source}: the level must stay within +-{MAX_LEVEL_M:g} m of its "
+                            f"reference (no railway climbs or falls further) [m]; got "
+                            f"{z[i]:.6g} m at position {p[i]:.9g} m")
 
     @property
     def spacing_m(self) -> float:
@@ -139,7 +150,7 @@ def read_profile(path: str | Path, *, position: str | None = None, level: str | 
     topic
         MCAP topic of the profile.
     """
-    from railride.data.tables import is_table, read_table
+    from railride.data.tables import is_table, normalise_unit, read_table, unit_factor
 
     path = Path(path)
     if not is_table(path):
@@ -149,6 +160,12 @@ def read_profile(path: str | Path, *, position: str | None = None, level: str | 
                        step_hint="a position column")
     name = level or _level_column(table)
     source = f"{path} (column {name!r})"
+    stated = normalise_unit(table.unit_of(name, unit) or "")
+    if stated:
+        unit_factor(stated, "length")  # a unit of length, or a UserError naming the known ones
+    if stated and stated not in LEVEL_UNITS:
+        raise UserError(f"{source}: a track level must be in {', '.join(LEVEL_UNITS)}; got "
+                        f"{stated!r}")
     return Profile(table.base, table.si(name, "length", unit), source)
 
 
