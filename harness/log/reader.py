@@ -361,6 +361,9 @@ class ChannelDecoder:
                                 f"{self.channel.message_encoding}: {exc}") from None
         try:
             return np.array([list(map(g, objects)) for g in self._getters], dtype=float)
+        except OverflowError as exc:
+            raise UserError(f"a message on {self.channel.topic} holds a number beyond the range "
+                            f"of a float64 (about +-1.8e308) ({exc})") from None
         except (KeyError, IndexError, AttributeError, TypeError, ValueError) as exc:
             raise UserError(f"a message on {self.channel.topic} lacks a numeric field "
                             f"({exc}); fields must be present in every message") from None

@@ -23,7 +23,7 @@ import tempfile
 import threading
 import time
 import uuid
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
@@ -42,8 +42,8 @@ from railride.files import (atomic_output, check_output_dir, make_dir, pyplot, s
                             write_csv, write_text)
 from railride.fmi.runner import FmuRunner, check_fmu
 from railride.fmi.simulate import (
-    MIN_SAMPLE_RATE_HZ,
     SimulationConfig,
+    check_sample_rate,
     check_speed_kmh,
     log_bytes,
     simulate,
@@ -282,9 +282,7 @@ class Sweep:
         if self.method not in METHODS:
             raise UserError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}")
         fs, duration, record = self.sample_rate_hz, self.duration_s, self.record_s
-        if not (math.isfinite(fs) and fs >= MIN_SAMPLE_RATE_HZ):
-            raise UserError(f"sample rate must be >= {MIN_SAMPLE_RATE_HZ:g} Hz to cover the 30 Hz "
-                            f"band [Hz]; got {fs:g}")
+        check_sample_rate(fs)
         if not (math.isfinite(record) and record > 0):
             raise UserError(f"record length must be positive and finite [s]; got {record:g}")
         if not (math.isfinite(duration) and duration >= record):
@@ -576,7 +574,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         address = scheduler_address(scheduler)
         probe_scheduler(address)
         try:
-            client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+            with _dask_configuration():
+                client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
         except (OSError, TimeoutError) as exc:
             raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
         with client:
@@ -588,12 +587,35 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             yield client
         return
     n = check_workers(workers)
-    # the scheduler's HTTP server starts in any case: a free port, as 8787 may be another's
-    with dask.config.set({"distributed.worker.profile.enabled": False}), \
-            LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                         dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster, \
-            Client(cluster) as client:
+    with ExitStack() as stack:
+        with _dask_configuration():
+            stack.enter_context(dask.config.set({"distributed.worker.profile.enabled": False}))
+            # the scheduler's HTTP server starts in any case: a free port, as 8787 may be
+            # another's
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                silence_logs=logging.CRITICAL))
+            client = stack.enter_context(Client(cluster))
         yield client
+
+
+@contextmanager
+def _dask_configuration() -> Iterator[None]:
+    """Turn the error of a Dask configuration value Dask cannot parse (a DASK_* variable set
+    to garbage: KeyError "Invalid time unit", a worker's nanny that fails to start) into bad
+    input naming the variables; with no DASK_* variable set the error is not the user's and stays what it is."""
+    try:
+        yield
+    except (KeyError, ValueError, TypeError, RuntimeError) as exc:
+        # (RuntimeError: a worker's nanny, which parses its own configuration, failed to start)
+        given = ", ".join(f"{k}={v!r}" for k, v in sorted(os.environ.items())
+                          if k.startswith("DASK_"))
+        if not given:
+            raise
+        reason = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
+        # its first sentence: Dask goes on to list every unit it knows
+        raise UserError(f"Dask cannot start with the configuration of the environment "
+                        f"({given}): {reason.split('. ')[0]}") from None
 
 
 def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = None,
@@ -602,11 +624,12 @@ def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = N
 
     The FMU (built first when it is the default one and missing or stale) must be a complete
     FMI 2.0 co-simulation archive with the outputs the log records; ``out_dir`` a folder that
-    can be written and holds no input; the logs must fit on their file system (all of them in
+    can be written and holds no input, and the points of an earlier run that can be read; the logs must fit on their file system (all of them in
     ``out_dir/logs`` with ``keep_logs``, else one per worker in the temporary folder).
     """
     out_dir = Path(out_dir)
     check_output_dir(out_dir, "--out", inputs=[("FMU", fmu)], names=OUTPUT_FILES)
+    PointStore(out_dir / STORE_NAME).load()  # the points of an earlier run, readable
     fmu = ensure_fmu(fmu)
     md = check_fmu(fmu)
     names = {v.name for v in md.modelVariables}
@@ -644,8 +667,16 @@ class PointStore:
         records: dict[str, dict] = {}
         if not self.path.exists():
             return records
-        with open(self.path, encoding="utf-8") as stream:
-            for line in stream:
+        with open(self.path, "rb") as stream:
+            for number, raw in enumerate(stream, 1):
+                try:
+                    # railride writes ASCII (json.dumps escapes the rest) and a kill cuts a
+                    # line short, never into bytes that are not UTF-8: such a file is another's
+                    line = raw.decode("utf-8")
+                except UnicodeDecodeError as exc:
+                    raise UserError(f"{self.path} is not a sweep's record: line {number} holds "
+                                    f"the byte 0x{raw[exc.start]:02x}, not text railride "
+                                    f"writes; move it away to start afresh") from None
                 try:
                     record = json.loads(line)
                 except json.JSONDecodeError:
