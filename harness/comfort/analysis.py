@@ -73,7 +73,7 @@ class TableSignals:
         self.table = table
         self.fields = list(fields) if fields else list(table.columns)
         self._values = np.vstack([table.si(f, "acceleration", unit) for f in self.fields])
-        self._t_ns = np.rint(table.base * 1e9).astype(np.int64)
+        self._t_ns = table.times_ns(negative=True)
         size = table.path.stat().st_size
         self.recovery = Recovery(file_bytes=size, bytes_read=size, chunks=0,
                                  messages=table.n_rows, complete=True)
