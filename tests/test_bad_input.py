@@ -725,3 +725,178 @@ def test_wz_on_a_damaged_log_says_so_and_rates_every_intact_chunk(ws, tmp_path, 
     assert "gaps longer than 10 samples" in err  # the lost chunk is left out, not interpolated
     signal = json.loads(out)["signals"][0]
     assert 0 < signal["duration_s"] < 12.0 and signal["wz"]["quality"] > 0
+
+
+# ============================================================================= issue 20, part 2
+# Values that pass a range check but break the model, "internal error"s that are bad input,
+# implausible units and the smaller cases. {x} is this section's own workspace (ws20), {w} and
+# {fmu} the one above.
+
+def _profile_csv(path: Path, header: str, amplitude: float, n: int = 4000) -> Path:
+    """A sine profile every 0.25 m: ``amplitude`` in the header's unit, a 15.7 m wavelength (D1)."""
+    path.write_text(f"position [m],{header}\n" + "".join(
+        f"{0.25 * k:.3f},{amplitude * np.sin(0.1 * k):.6e}\n" for k in range(n)))
+    return path
+
+
+def _json_log(path: Path, value) -> Path:
+    """/carbody/acceleration as JSON messages at 500 Hz for 6 s, one of them ``value``."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        schema = writer.register_schema("A", "jsonschema", b'{"type": "object"}')
+        channel = writer.register_channel("/carbody/acceleration", "json", schema)
+        for k in range(3001):
+            data = ('{"centre": %s}' % (value if k == 1500 else "0.1")).encode()
+            writer.add_message(channel, log_time=k * 2_000_000, publish_time=k * 2_000_000,
+                               data=data)
+        writer.finish()
+    return path
+
+
+@pytest.fixture(scope="module")
+def ws20(tmp_path_factory):
+    w = tmp_path_factory.mktemp("workspace20")
+    _profile_csv(w / "huge.csv", "level [m]", 1e300)
+    _profile_csv(w / "km.csv", "level [km]", 1.5e-6)
+    _profile_csv(w / "nounit.csv", "level", 1.5e-3)
+    _profile_csv(w / "grams.csv", "level [g]", 1.5e-3)
+    _json_log(w / "bigint.mcap", "1" + "0" * 400)
+    t = np.arange(3000) / 250.0
+    for name, t0 in (("negative", -1.0), ("late", 1e12), ("ancient", -1e12)):
+        (w / f"{name}.csv").write_text("time [s],az [m/s2]\n" + "".join(
+            f"{float(t0 + a)!r},{0.2 * np.sin(2 * np.pi * 1.5 * a):.6f}\n" for a in t))
+    (w / "furlong.csv").write_text("time [s],az [furlong]\n" + "".join(
+        f"{a:.6f},{0.1 * np.sin(a):.6f}\n" for a in t))
+    (w / "nounit_t.csv").write_text("time [s],az\n" + "".join(
+        f"{a:.6f},{0.1 * np.sin(a):.6f}\n" for a in t))
+    for name, garbage in (("latin1", "caf\xe9".encode("latin-1")), ("binary", b"\xff\xfe\x00\x01")):
+        (w / name).mkdir()
+        (w / name / "points.jsonl").write_bytes(b'{"key": "a", "status": "ok"}\n' + garbage
+                                                + b"\n")
+    return w
+
+
+_SIM = "simulate --fmu {fmu} --out {x}/x.mcap"
+_SET = _SIM + " --set"
+
+#: class -> [(argv, exit code, text the one line must contain)]
+CASES_20 = {
+    # -- values that pass a range check but break the model (the model's own checks)
+    "model values": [
+        *[((f"{_SET} {setting}",), 2, message) for setting, message in (
+            # magnitudes beyond 1e9 of the reference: products would leave the float range
+            ("secondary.stiffness=1e300", "secondary.stiffness must be from 0.0012 to 1.2e+15 N/m"),
+            ("secondary.stiffness=1e-300", "secondary.stiffness must be from 0.0012"),
+            ("secondary.damping=1e308", "secondary.damping must be from 3.44e-05 to 3.44e+13"),
+            ("primary.stiffness=1e300", "primary.stiffness must be from"),
+            ("primary.damping=1e-300", "primary.damping must be from"),
+            ("carbody.mass=1e-300", "carbody.mass must be from 3.4e-05 to 3.4e+13 kg"),
+            ("carbody.mass=1e300", "carbody.mass must be from"),
+            ("bogie.mass=1e-300", "bogie.mass must be from"),
+            ("carbody.pitch_inertia=1e300", "carbody.pitch_inertia must be from"),
+            ("bogie.pitch_inertia=1e-300", "bogie.pitch_inertia must be from"),
+            ("carbody.length=1e300", "carbody.length must be from"),
+            ("bogie.wheelbase=1e-300", "bogie.wheelbase must be from 2.56e-09 to 2.56e+09 m"),
+            ("secondary.damper_series_stiffness=1e300",
+             "secondary.damper_series_stiffness must be from 0 to 5e+15 N/m"),
+            ("carbody.bending_damping_ratio=1e300",
+             "carbody.bending_damping_ratio must be from 0 to 2e+07, within a factor"),
+            # within the magnitudes, but rates the model cannot mean
+            ("secondary.stiffness=1e-2", "secondary.stiffness must be large enough that the "
+             "carbody_bounce coordinate's stiffness rate"),
+            # a bogie's bounce: sqrt((2 k_zc + 4 k_zb) / m_b) = sqrt((1.2e6 + 1e13) / 3200)
+            ("primary.stiffness=1e13", "primary.stiffness must be small enough that the "
+             "front_bogie_bounce coordinate's stiffness rate sqrt(K_ii / M_ii), here 5.59e+04 "
+             "rad/s, is at most 10000 rad/s"),
+            # sqrt(2 k_zc a_c^2 / J_c) = sqrt(1.2e6 * 2 * 9.5^2 / 1) = 1.47e4 rad/s
+            ("carbody.pitch_inertia=1", "carbody.pitch_inertia must be large enough that the "
+             "carbody_pitch coordinate's stiffness rate sqrt(K_ii / M_ii), here 1.47e+04 rad/s"),
+            ("bogie.wheelbase=1e-8", "bogie.wheelbase must be large enough that the "
+             "front_bogie_pitch coordinate's stiffness rate"),
+            ("primary.damping=1e12", "primary.damping must be small enough that the "
+             "front_bogie_bounce coordinate's damping rate"),
+            ("bogie.mass=1e-2", "bogie.mass must be large enough that the front_bogie_bounce "
+             "coordinate's stiffness rate"),  # the mass, not the springs, is furthest off
+            ("secondary.damper_series_stiffness=1e11", "secondary.damper_series_stiffness must "
+             "be small enough that the Maxwell damper's relaxation rate k_s / c"))],
+        ((f"{_SET} carbody.bending_frequency=10 --set carbody.bending_damping_ratio=1e6",), 2,
+         "carbody.bending_damping_ratio must be small enough that the carbody_bending "
+         "coordinate's damping rate"),
+        (("reference --speed-kmh 100 --damper-series-stiffness 1e300",), 2,
+         "secondary_damper_series_stiffness must be from 0 to 5e+15 N/m"),
+        *[((f"{cmd} --sample-rate-hz {fs}",), 2, "must be <= 1e+06 Hz, a step of at least 1 us") for cmd, fs in ((_SIM, "1e308"), (_SIM, "2e6"),
+                                            ("sweep --out {x}/s --speeds 100", "1e308"),
+                                            ("validate --out {x}/v", "1e7"))],
+        ((f"{_SIM} --track-profile {{x}}/huge.csv",), 2,
+         "the level must stay within +-10000 m of its reference"),
+        (("track analyse {x}/huge.csv",), 2, "got 1e+300 m at position"),
+        (("reference --speed-kmh 100 --track-profile {x}/huge.csv",), 2,
+         "the level must stay within +-10000 m"),
+    ],
+    # -- what was an "internal error" is bad input
+    "internal errors": [
+        (("sweep --out {x}/latin1 --speeds 100 --fmu {fmu}",), 2,
+         "points.jsonl is not a sweep's record: line 2 holds the byte 0xe9"),
+        (("sweep --out {x}/binary --speeds 100 --fmu {fmu}",), 2, "holds the byte 0xff"),
+        (("wz {x}/bigint.mcap",), 2, "a message on /carbody/acceleration holds a number beyond "
+         "the range of a float64"),
+        (("wz {x}/bigint.mcap --json",), 2, "beyond the range of a float64"),
+        (("convert {x}/negative.csv --out {x}/c.mcap",), 2,
+         "negative.csv: times must be from 0 to 9.223e+09 s (log times are int64 nanoseconds) "
+         "[s]; got -1 s at data row 1"),
+        (("convert {x}/late.csv --out {x}/c.mcap",), 2, "got 1e+12 s at data row 1"),
+        (("wz {x}/late.csv",), 2, "late.csv: times must be from -9.223e+09 to 9.223e+09 s"),
+        (("wz {x}/ancient.csv",), 2, "got -1e+12 s at data row 1"),
+    ],
+    # -- units: one parser for wz and convert, plausible levels
+    "units": [
+        (("track analyse {x}/km.csv",), 2, "a track level must be in m, mm, cm; got 'km'"),
+        (("track analyse {x}/nounit.csv --profile-unit km",), 2, "got 'km'"),
+        (("track analyse {x}/grams.csv",), 2, "unit 'g' is not a unit of length"),
+        ((f"{_SIM} --track-profile {{x}}/km.csv",), 2, "a track level must be in m, mm, cm"),
+        (("convert {x}/furlong.csv --out {x}/c.mcap",), 2,
+         "column 'az': unit 'furlong' is not a unit railride knows"),
+        (("wz {x}/furlong.csv",), 2, "unit 'furlong' is not a unit of acceleration"),
+        (("convert {x}/nounit_t.csv --out {x}/c.mcap --unit furlong",), 2,
+         "--unit: unit 'furlong' is not a unit of acceleration"),
+        (("convert {x}/nounit_t.csv --out {x}/c.mcap --unit m",), 2,
+         "--unit: unit 'm' is not a unit of acceleration"),
+        (("wz {x}/nounit_t.csv --unit m",), 2, "--unit: unit 'm' is not a unit of acceleration"),
+    ],
+    # -- smaller cases
+    "smaller": [
+        ((f"{_SIM} --duration-s 0.0015",), 2,
+         "duration must last at least one step of 0.002 s [s]; got 0.0015"),
+        ((f"{_SIM} --duration-s 0.001 --sample-rate-hz 600",), 2, "one step of 0.00166667 s"),
+        (("wz", "{w}/good.mcap", "--topic", ""), 2, "--topic must name a topic"),
+        (("wz", "{w}/good.mcap", "--topic", " "), 2, "--topic must name a topic"),
+        (("wz", "{x}/nounit_t.csv", "--unit", ""), 2, "--unit: unit '' is not a unit of "
+         "acceleration"),
+        (("convert", "{x}/nounit_t.csv", "--out", "{x}/c.mcap", "--unit", ""), 2,
+         "--unit: unit ''"),
+    ],
+}
+
+
+def _argv20(words, ws: Path, ws20: Path) -> list[str]:
+    """A case's words: one item with spaces is split (``""`` and ``" "`` items are kept)."""
+    if len(words) == 1:
+        words = words[0].split(" ")
+    return [word.format(w=ws, x=ws20, fmu=ws / "v.fmu") for word in words]
+
+
+_CASES_20 = [(kind, *case) for kind, cases in CASES_20.items() for case in cases]
+
+
+@pytest.mark.parametrize("kind, words, code, message", _CASES_20,
+                         ids=[f"{kind}: {' '.join(words)}"[:100] for kind, words, *_ in _CASES_20])
+def test_issue20_bad_input_is_one_line_and_changes_nothing(ws, ws20, capsys, kind, words, code,
+                                                           message):
+    argv = _argv20(words, ws, ws20)
+    before = (_snapshot(ws), _snapshot(ws20))
+    got, _, err = _run(capsys, argv)
+    _check_one_line(got, err, code, argv[0], message)
+    assert (_snapshot(ws), _snapshot(ws20)) == before
