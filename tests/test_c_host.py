@@ -61,8 +61,16 @@ def test_c_host_gives_the_fmpy_results(host, fmu):
     inst.close()
     columns = [[v.name for v in inst.outputs].index(n) for n in names]
     np.testing.assert_allclose(rows[:, 0], (np.arange(N) + 1) * H, rtol=1e-15)
-    # same FMU and times as fmpy; printed with 17 significant digits: identical values
-    np.testing.assert_array_equal(rows[:, 1:], expected[:, columns])
+    # same FMU and times as fmpy, printed with 17 significant digits, but not the same
+    # environment: the host runs under `env -i`, this process with whatever it was given, and
+    # OpenBLAS picks its kernels by OPENBLAS_CORETYPE (and its threads by the environment),
+    # which changes the order of the matrix products' sums: with OPENBLAS_CORETYPE set here,
+    # 781 of 800 values differed by up to 7e-12 of themselves. The tolerance of every other
+    # comparison of one computation done two ways (tests/test_recursion.py), 1e-12 of each
+    # output's RMS, covers rounding; another model, step or time would be off by order one.
+    want = expected[:, columns]
+    rms = np.sqrt(np.mean(want**2, axis=0))
+    assert np.all(np.abs(rows[:, 1:] - want) <= 1e-12 * rms)
 
 
 @pytest.mark.parametrize("ending", [["terminate", "free"], []], ids=["free", "exit without free"])

@@ -117,8 +117,12 @@ def test_each_row_is_the_analysis_of_its_own_log(tiny):
 
 
 def test_a_point_gives_the_wz_of_simulate_then_wz(tiny, built_fmu, tmp_path, capsys):
-    # Exact equality: the sweep runs the same code on the same inputs, so any difference is
+    # The sweep runs the same code on the same inputs, so any difference beyond rounding is
     # state left in a worker's reused FMU instance or a point's result filed under another.
+    # Rounding, because the workers are other processes in another environment (Dask's nanny
+    # sets OMP_NUM_THREADS, OPENBLAS_NUM_THREADS, ... = 1, which may change the order of
+    # OpenBLAS's sums): 1e-12, the tolerance of one computation done two ways everywhere
+    # (tests/test_recursion.py, tests/test_c_host.py); a wrong point is off by order one.
     out, _ = tiny
     table = read_results(out)
     by_record = {(r["point"]["speed_kmh"], r["point"]["zeta_secondary"], r["point"]["seed"]): r
@@ -141,7 +145,8 @@ def test_a_point_gives_the_wz_of_simulate_then_wz(tiny, built_fmu, tmp_path, cap
                      & (table.seed == seed)]
         assert len(rows) == 6
         for row in rows.itertuples():
-            assert row.wz == single[f"{DEFAULT_TOPIC}.{row.point}"][row.index]
+            assert row.wz == pytest.approx(single[f"{DEFAULT_TOPIC}.{row.point}"][row.index],
+                                           rel=1e-12, abs=0)
         assert by_record[(speed, zeta, seed)]["status"] == "ok"
 
 
