@@ -224,6 +224,34 @@ def test_en12299_on_three_axis_sines_by_hand():
         pytest.approx(result["n_mv"], rel=1e-12)]
 
 
+def test_n_mv_takes_the_95th_percentile_of_5s_values_that_change():
+    """A sine whose amplitude steps up every 5 s: its 5 s RMS values differ, so the percentile
+    counts (for a steady sine, the 5 s values are equal and every percentile is the same). 20
+    values k a (k = 1..20): numpy's linear interpolation between order statistics puts P95 at
+    0.95 x 19 = 18.05, i.e. 19.05 a (the 90th percentile would be 18.1 a, 5 % lower)."""
+    values = 0.01 * np.arange(1.0, 21.0)
+    n_mv, partial = c.mean_comfort(a_z_5s=values)
+    assert n_mv == pytest.approx(6 * 0.1905, rel=1e-12) and partial is True
+    n_mv, partial = c.mean_comfort(values, values[::-1], 2 * values)
+    assert n_mv == pytest.approx(6 * 0.1905 * np.sqrt(6), rel=1e-12) and partial is False
+    # the same through the signal: 6 Hz, 0.05 k m/s^2 in the k-th 5 s block, phase continuous
+    fs, f = 100.0, 6.0
+    t = np.arange(int(100 * fs)) / fs
+    z = 0.05 * (1 + np.floor(t / 5.0)) * np.sin(2 * np.pi * f * t)
+    w = abs(_en12299_table_a1(f, 0.4, 100, 16, 16, 0.63, 2.5, 0.8, 4.0, 0.8, k=0.4))
+    a_p95 = 19.05 * 0.05 * w / np.sqrt(2)
+    result = c.en12299_comfort(fs, z_m_s2=z)
+    # each step rings the weighting filter for a fraction of its block: 1e-2 (measured 3e-4),
+    # a fifth of what the 90th percentile would change
+    assert result["a_p95_m_s2"]["z"] == pytest.approx(a_p95, rel=1e-2)
+    assert result["n_mv"] == pytest.approx(6 * a_p95, rel=1e-2)
+    acc = c.ComfortAccumulator(fs, "vertical", 1)
+    acc.feed(z[None, :])
+    en = acc.result()[0]["en12299"]
+    assert en["a_p95_m_s2"] == pytest.approx(a_p95, rel=1e-2)
+    assert en["n_mv"] == pytest.approx(6 * a_p95, rel=1e-2)
+
+
 def test_comfort_scales_follow_en_12299():
     """EN 12299 6.7: N_MV < 1 very comfortable, 1 <= N_MV < 2 comfortable, 2 <= N_MV < 4 medium,
     4 <= N_MV < 5 uncomfortable, N_MV >= 5 very uncomfortable; Cc < 0.20 very comfortable,
