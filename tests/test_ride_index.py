@@ -143,6 +143,32 @@ def test_energy_form_on_a_sine_does_not_depend_on_record_length(f0, index):
                                                                                   rel=3e-3)
 
 
+def test_band_edge_lines_count_the_share_of_their_cell_in_the_band():
+    """With 4 s records the lines lie every 0.25 Hz and each band edge (0.5, 30 Hz) on a line:
+    half of that line's cell [f - 0.125, f + 0.125] Hz is in the band. A sine on an edge line
+    has its Hann periodogram on that line and its two neighbours, in the shares 1/6, 2/3, 1/6
+    (the window's spectrum -1/4, 1/2, -1/4, squared): the energy form weighs them 0.5 on the
+    edge line, 1 inside and 0 outside, so the sine counts half on its line."""
+    fs, record_s, a = 200.0, 4.0, 0.3
+    f = ri.line_frequencies(int(record_s * fs), fs)
+    expected_w = np.where((f > 0.5) & (f < 30.0), 1.0, 0.0)
+    expected_w[np.isin(f, [0.5, 30.0])] = 0.5
+    np.testing.assert_array_equal(ri.band_weights(f, record_s), expected_w)
+    t = np.arange(0, 120.0, 1 / fs)
+    for f0, (below, above) in ((0.5, (0.0, 1.0)), (30.0, (1.0, 0.0))):
+        x = a * np.sin(2 * np.pi * f0 * t)
+        lines = np.array([f0 - 0.25, f0, f0 + 0.25])
+        w = np.array([below, 0.5, above])
+        share = np.array([1 / 6, 2 / 3, 1 / 6])
+        for index in ri.INDICES:
+            b = ri.weighting(lines[w > 0], index)
+            # paper-notes 3.1: Wz = (2 sum w B^2 G1 df)^0.15 in cm/s^2, G1 df = share a^2 / 2
+            hand = (2 * 1e4 * a**2 / 2 * np.sum(w[w > 0] * share[w > 0] * b**2)) ** 0.15
+            # the same sums in another order: rounding only
+            assert ri.wz_from_signal(x, fs, index, record_s=record_s) == pytest.approx(
+                hand, rel=1e-12), (f0, index)
+
+
 def test_per_line_form_on_a_sine_on_a_line_is_exact():
     fs, f0 = 100.0, 4.0  # 4 Hz completes whole cycles in 2.5, 5 and 10 s records
     x = 0.2 * np.sin(2 * np.pi * f0 * np.arange(0, 60, 1 / fs))
