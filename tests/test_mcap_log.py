@@ -122,6 +122,38 @@ def test_message_indexes_point_at_their_messages(tmp_path, samples):
     assert checked == len(samples) * len(RIDE_TOPICS)
 
 
+def test_chunk_indexes_point_at_each_channels_message_index(tmp_path, samples):
+    """The summary's chunk indexes, read back: each message_index_offsets entry is the file
+    offset of that channel's MessageIndex record (opcode 0x07, its channel, entries for every
+    message of the channel in the chunk), and the records tile message_index_length exactly,
+    right after the chunk. (mcap's own readers go through the chunks, not these offsets, so
+    only reading them here catches an offset that is off.)"""
+    path = write_log(tmp_path / "log.mcap", samples, chunk_size=30_000)
+    data = path.read_bytes()
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert len(summary.chunk_indexes) > 1
+    per_chunk = {}
+    for index in summary.chunk_indexes:
+        start = index.chunk_start_offset + index.chunk_length
+        assert sorted(index.message_index_offsets) == sorted(summary.channels)
+        spans = []
+        for channel, offset in index.message_index_offsets.items():
+            opcode, length = struct.unpack_from("<BQ", data, offset)
+            channel_id, body = struct.unpack_from("<HI", data, offset + 9)
+            assert (opcode, channel_id, body) == (0x07, channel, length - 6)
+            entries = np.frombuffer(data, "<u8", body // 8, offset + 15).reshape(-1, 2)
+            per_chunk.setdefault(channel, []).append(entries[:, 0])
+            spans.append((offset, offset + 9 + length))
+        spans.sort()
+        assert spans[0][0] == start and spans[-1][1] == start + index.message_index_length
+        assert all(a[1] == b[0] for a, b in zip(spans, spans[1:]))
+    # every message of every channel, in log-time order, once
+    times = np.rint(np.arange(len(samples)) * 0.002 * 1e9).astype(np.uint64)
+    for channel in summary.channels:
+        np.testing.assert_array_equal(np.concatenate(per_chunk[channel]), times)
+
+
 @given(st.integers(0, 10**9), st.integers(60, 100_000))
 def test_log_time_is_k_h_to_the_nearest_ns(k, fs):
     # the writer's integer arithmetic must equal the exact rational k/fs rounded, halves up
