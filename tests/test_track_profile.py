@@ -131,6 +131,20 @@ def test_analyse_finds_the_spectrum_of_a_synthetic_profile(spectrum):
         assert result.band_sd_m[band] == pytest.approx(expected, rel=0.1)
 
 
+def test_d1_holds_wavelengths_from_3_to_25_m_only():
+    """Two sines of 1 mm, at 2 m (below D1) and 10 m (inside it): D1 is the 10 m sine's alone,
+    1 mm / sqrt 2, and D2 (25-70 m) holds neither. Both sines lie far (60 and more Welch bins of
+    1/1024 1/m) from the band edges, so the Hann window leaks nothing measurable across them
+    (measured: 7e-12 off, D2 2e-9 m); 1e-6 leaves room (a D1 band reaching down to 2 m would
+    give sqrt 2 times as much)."""
+    x = np.arange(80_000) * 0.25
+    profile = Profile(x, 1e-3 * (np.sin(2 * np.pi * x / 2.0) + np.sin(2 * np.pi * x / 10.0)),
+                      "two sines")
+    result = analyse_profile(profile)
+    assert result.band_sd_m["D1"] == pytest.approx(1e-3 / math.sqrt(2), rel=1e-6)
+    assert result.band_sd_m["D2"] < 1e-4 * result.band_sd_m["D1"]
+
+
 def test_ore_fit_of_a_good_track():
     result = analyse_profile(synthesise(OreB176(4.032e-7), 2, 20_000.0, 0.25))
     # geometric mean over 14 third octaves of Welch estimates: within 10 %
