@@ -39,7 +39,25 @@ def test_energy_wz_agrees_with_the_frequency_domain_within_four_sigma(results):
             tolerance = 4 * r.sd_records[index] + ALLOWANCE
             # tight enough to catch the pi^0.15 = 1.19 of a wrong PSD reading, or a unit slip
             assert np.all(tolerance < math.pi ** 0.15 - 1)
-            np.testing.assert_array_less(np.abs(r.deviation(index, "energy")), tolerance)
+            # the deviation from the two Wz, not validate's own (which then must agree with it)
+            deviation = r.measured[index, "energy"] / r.expected[index, "energy"] - 1
+            np.testing.assert_array_less(np.abs(deviation), tolerance)
+            np.testing.assert_allclose(r.deviation(index, "energy"), deviation, rtol=1e-15,
+                                       atol=0)
+
+
+def test_the_table_gives_each_runs_two_wz_and_their_deviation(results):
+    frame = validate.table(results)
+    assert len(frame) == len(results) * len(INDICES) * len(METHODS) * len(validate.POINTS)
+    for row in frame.itertuples():
+        r = next(x for x in results if (x.case.seed, x.case.speed_kmh) == (row.seed, row.speed_kmh))
+        p = validate.POINTS.index(row.point)
+        measured = r.measured[row.index, row.method][p]
+        expected = r.expected[row.index, row.method][p]
+        assert (row.wz_time_domain, row.wz_frequency_domain) == (measured, expected)
+        # a run's measured and expected Wz differ (the spread of a 60 s estimate, 1e-3 or more)
+        assert row.deviation == pytest.approx(measured / expected - 1, rel=1e-12)
+        assert row.deviation != 0
 
 
 def test_sd_of_the_recorded_estimate_is_the_ideal_one_times_the_taper_penalty(results):
