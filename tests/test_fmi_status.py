@@ -101,6 +101,30 @@ def test_bad_parameter_fails_initialisation_with_its_message(slave, name, value,
     assert np.isfinite(slave.run(3)).all()
 
 
+DISCARD = 2
+#: fmi2StatusKind: fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated
+STATUS_KINDS = (0, 1, 2, 3)
+
+
+def test_status_inquiries_follow_fmi_2_for_an_fmu_whose_steps_never_pend(slave):
+    """FMI 2.0 (4.2.3): the status inquiries report on a doStep that returned fmi2Pending; this
+    FMU's steps finish within the call, so there is nothing to report: fmi2GetStatus,
+    fmi2GetIntegerStatus and fmi2GetStringStatus return fmi2Discard for any kind, while
+    fmi2GetRealStatus(fmi2LastSuccessfulTime) returns fmi2OK and the end of the last step. Each
+    inquiry leaves the instance usable."""
+    assert slave.init(speed=SPEED) == 0
+    slave.run(5)
+    for kind in STATUS_KINDS:
+        for call in (slave.fmu.getStatus, slave.fmu.getIntegerStatus, slave.fmu.getStringStatus):
+            assert slave.status(call, kind) == DISCARD, (call.__name__, kind)
+    # returned without an exception: fmi2OK (fmpy raises above fmi2Warning), and the time of
+    # the fifth step's end, 5 h exactly as the importer summed it (4 h + h)
+    assert slave.fmu.getRealStatus(2) == 4 * H + H
+    slave.fmu.doStep(5 * H, H)
+    assert slave.fmu.getRealStatus(2) == 5 * H + H
+    assert np.isfinite(slave.run(3, start=6)).all()
+
+
 @pytest.mark.parametrize("step", [0.0, -H, math.nan])
 def test_bad_step_is_refused_and_the_instance_stays_usable(slave, reference, step):
     assert slave.init(speed=SPEED) == 0
