@@ -230,6 +230,32 @@ def test_a_failing_point_is_recorded_and_the_rest_completes(client, built_fmu, t
     assert code == 1 and "1 run now, 1 finished before, 1 failed" in stdout
 
 
+def test_a_fault_in_the_fmu_costs_one_line_and_its_traceback_goes_to_the_failures(
+        client, tmp_path, capsys):
+    """The scripted stub raises IndexError in its do_step for seed 13 (a bug in a model's
+    code): the bridge reports it with its Python traceback. stderr gets one line for the
+    point, failures.csv the whole error, and --debug adds the traceback on stderr."""
+    from railride.fmi.stub import build_stub_fmu
+
+    stub = build_stub_fmu(tmp_path / "stub")
+    out = tmp_path / "sweep"
+    argv = ("--out", out, "--fmu", stub, "--speeds", "120", "--seeds", "1,13", "--duration-s",
+            "5", "--sample-rate-hz", "100", "--scheduler", client.scheduler.address)
+    code, stdout, stderr = cli(capsys, *argv)
+    assert code == 1 and "1 failed" in stdout
+    assert stderr.splitlines() == [
+        "railride sweep: point failed (speed 120 km/h, zeta_secondary FMU default, zeta_primary "
+        "FMU default, seed 13): FMU error: fmi2DoStep returned error at t = 0.1 s: fmi2DoStep "
+        "at t = 0.1 s failed: IndexError: tuple index out of range"]
+    error = pd.read_csv(out / "failures.csv")["error"].iloc[0]
+    assert "Traceback (most recent call last):" in error
+    assert error.strip().splitlines()[-1] == "IndexError: tuple index out of range"
+    shutil.rmtree(out)
+    code, _, stderr = cli(capsys, "--debug", *argv)
+    assert code == 1 and stderr.splitlines()[0].startswith("railride sweep: point failed")
+    assert "Traceback (most recent call last):" in stderr and "OUTPUTS[len(OUTPUTS)]" in stderr
+
+
 def test_worker_plugin_extracts_in_worker_scratch_and_cleans_up(client, built_fmu):
     name = register_fmu(client, built_fmu)
 

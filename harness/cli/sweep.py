@@ -131,10 +131,13 @@ def run(args: argparse.Namespace) -> int:
                   bending_frequency_hz=bending_frequencies(args), **carbody_values(args))
     show_progress = not args.quiet and sys.stderr.isatty()
 
-    def report(line: str) -> None:
+    def report(line: str, detail: str = "") -> None:
+        """A failed point: one line; with --debug its whole error (an FMU's traceback) too."""
         from tqdm import tqdm
 
         tqdm.write(f"railride sweep: {line}", file=sys.stderr)
+        if args.debug and detail.strip() and detail.strip() != line:
+            tqdm.write(detail.rstrip(), file=sys.stderr)
 
     if args.scheduler is None:
         check_workers(args.workers)

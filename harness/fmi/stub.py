@@ -3,7 +3,9 @@
 ``scripted``: output i at the communication point t is ``sin((i + 1) t) + i`` (initialisation
 included), so every value is known and distinct; parameters ``fail_at`` (the FMU logs an error
 and discards the step that starts at or after it [s]) and ``step_delay`` (wall time slept per step
-[s]) drive the failure and signal tests. ``noop``: the same Real outputs and a ``do_step`` that
+[s]) drive the failure and signal tests, and track seed 13 makes a step from t = 0.1 s on
+raise IndexError (a fault in the model's code, which the bridge reports with its Python
+traceback: the sweep's fault tests pick it per point by its seed). ``noop``: the same Real outputs and a ``do_step`` that
 does nothing; built with pythonfmu's own binary (``native=False``) and its default
 ``get_real``, it is the floor that ``railride bench`` measures the real FMU against.
 """
@@ -96,6 +98,8 @@ class {class_name}(Fmi2Slave):
     def do_step(self, current_time, step_size):
         if not SCRIPTED:
             return True
+        if self.p["track.seed"] == 13 and current_time >= 0.1:
+            return OUTPUTS[len(OUTPUTS)]
         if 0 <= self.p["fail_at"] <= current_time:
             self.log(f"stub failure at t = {{current_time!r}} s", Fmi2Status.error)
             return False

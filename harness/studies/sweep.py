@@ -22,6 +22,7 @@ import sys
 import tempfile
 import threading
 import time
+import traceback
 import uuid
 from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field, fields
@@ -379,7 +380,7 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
     except (UserError, ParameterError) as exc:
         record["error"] = str(exc)
     except Exception as exc:  # a bug must cost one point, not the sweep; the type says where
-        record["error"] = f"{type(exc).__name__}: {exc}"
+        record["error"] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
     finally:
         if keep_log and log.exists():
             record["log"] = str(log)
@@ -746,7 +747,8 @@ class SweepSummary:
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | Path | None = None,
               keep_logs: bool = False, progress: bool = False,
-              on_failure: Callable[[str], None] | None = None, command: str = "") -> SweepSummary:
+              on_failure: Callable[[str, str], None] | None = None,
+              command: str = "") -> SweepSummary:
     """Run every point of ``sweep`` not finished before on the workers of ``client``.
 
     Parameters
@@ -765,7 +767,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | P
     progress
         Show a progress bar over runs, with ETA, on stderr.
     on_failure
-        Called with one line for each point that fails.
+        Called for each point that fails with one line and the whole error (an FMU's
+        traceback, which the line leaves out).
     command
         The command line, for the manifest.
 
@@ -818,7 +821,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | P
 
 def _run_points(client: Client, fmu: Path, todo: Sequence[tuple[SweepPoint, str]],
                 log_dir: Path | None, append: Callable[[dict], None], progress: bool,
-                on_failure: Callable[[str], None] | None) -> tuple[list[dict], int, str | None]:
+                on_failure: Callable[[str, str], None] | None
+                ) -> tuple[list[dict], int, str | None]:
     """Submit the points and store each record as it arrives.
 
     Returns the failed records, the number of records stored and, when SIGINT or SIGTERM
@@ -845,7 +849,10 @@ def _run_points(client: Client, fmu: Path, todo: Sequence[tuple[SweepPoint, str]
                 if record["status"] != "ok":
                     failures.append(record)
                     if on_failure is not None:
-                        on_failure(f"point failed ({point.label()}): {record['error']}")
+                        # one line per point; the whole error (an FMU's traceback) is the
+                        # record's, in failures.csv
+                        first = (record["error"] or "").strip().splitlines()[:1] or [""]
+                        on_failure(f"point failed ({point.label()}): {first[0]}", record["error"])
                 advance()
         except KeyboardInterrupt as exc:
             if futures:
