@@ -900,3 +900,41 @@ def test_issue20_bad_input_is_one_line_and_changes_nothing(ws, ws20, capsys, kin
     got, _, err = _run(capsys, argv)
     _check_one_line(got, err, code, argv[0], message)
     assert (_snapshot(ws), _snapshot(ws20)) == before
+
+
+def test_issue20_a_sweep_signalled_at_any_moment_exits_130_with_the_resume_line(runs, tmp_path):
+    """SIGINT or SIGTERM while the cluster starts (its scratch folder exists), while
+    points run, and while the tables are written and the cluster shuts down: 130 and the one
+    line that says how to resume, every time (a signal used to be swallowed in a Dask callback,
+    or end the shutdown without a word). A process that ended before the signal reached it must
+    have finished the sweep. (A signal during the imports, before the command starts: the test
+    of every command above.)"""
+    w, tmp = runs, tmp_path / "tmp"
+    tmp.mkdir()
+    fmu = w / "artifacts" / "RailVehicle.fmu"
+    moments = {
+        # Dask makes its scratch folder in the process's own TMPDIR as the cluster starts
+        "starting": (signal.SIGINT, lambda out: (tmp / "starting" / "dask-scratch-space").exists()),
+        "running": (signal.SIGTERM, lambda out: (out / "points.jsonl").exists()),
+        "ending": (signal.SIGINT, lambda out: (out / "results.csv").exists()),
+    }
+    started = {}
+    for name, (sig, ready) in moments.items():
+        out = tmp_path / name
+        argv = ["sweep", "--out", out, "--speeds", "100,120", "--duration-s", "20", "--workers",
+                "1", "--fmu", fmu, "--quiet"]
+        (tmp / name).mkdir()
+        started[name] = (_spawn(argv, w, tmp / name), sig, ready, out)
+    for name, (process, sig, ready, out) in started.items():
+        _when(lambda: _keeps_signals(process), process)
+        _when(lambda: ready(out), process, timeout=120)
+        process.send_signal(sig)
+    for name, (process, sig, _, out) in started.items():
+        _, err = process.communicate(timeout=120)
+        if process.returncode == 0:  # the sweep was over when the signal came
+            assert name == "ending" and err == "", err
+            continue
+        assert process.returncode == 130, (name, err)
+        assert err.count("\n") == 1 and "Traceback" not in err, (name, err)
+        assert err.startswith(f"railride sweep: interrupted by {sig.name}; {out} holds the "
+                              f"points finished so far, re-run the command to resume"), (name, err)

@@ -42,6 +42,7 @@ from railride.cli.args import (
 )
 from railride.comfort.ride_index import METHODS
 from railride.errors import Interrupted, UserError
+from railride.interrupts import SignalStop, stop_on_signals
 from railride.studies.sweep import (
     ANALYSE_DEFAULTS,
     DEFAULT_SEED,
@@ -122,6 +123,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # SIGINT and SIGTERM only set `stop` for the whole command: raised at an arbitrary
+    # instruction, an interrupt could land in a callback of Dask's that swallows it (its
+    # garbage-collection diagnosis) or in the cluster's shutdown; the points in flight stop
+    # after their step, the tables of the points finished so far are written, and a signal at
+    # any moment before the end gives exit 130 and the line below
+    with stop_on_signals() as stop:
+        summary = _sweep(args, stop)
+    if stop.is_set():
+        raise Interrupted(f"{stop.reason}; {args.out} holds the points finished so far, re-run "
+                          f"the command to resume")
+    if not args.quiet:
+        print(f"sweep: {summary.points} points, {summary.ran} run now, {summary.resumed} "
+              f"finished before, {len(summary.failures)} failed, in {summary.wall_s:.1f} s; "
+              f"results in {args.out / 'results.csv'}")
+    return summary.exit_code
+
+
+def _sweep(args: argparse.Namespace, stop: SignalStop):
+    """The checks and the runs of ``railride sweep``; None when ``stop`` was set before the
+    cluster would start."""
     sweep = Sweep(speeds_kmh=_grid_values(args.speeds, "--speeds", "km/h"),
                   zeta_secondary=_grid_values(args.zeta_secondary, "--zeta-secondary", "-"),
                   zeta_primary=_grid_values(args.zeta_primary, "--zeta-primary", "-"),
@@ -145,20 +166,9 @@ def run(args: argparse.Namespace) -> int:
         scheduler_address(args.scheduler)
     fmu = check_sweep(sweep, args.out, fmu=args.fmu, keep_logs=args.keep_logs,
                       workers=args.workers)
-    # Ctrl-C and SIGTERM (railride.interrupts) cancel the runs in flight; results are written
-    try:
-        with dask_client(args.scheduler, args.workers) as client:
-            summary = run_sweep(sweep, args.out, client, fmu=fmu, keep_logs=args.keep_logs,
-                                progress=show_progress, on_failure=report,
-                                command=shlex.join(["railride", *sys.argv[1:]]))
-    except KeyboardInterrupt as exc:  # before the runs started or after they ended
-        raise Interrupted(f"{exc or 'interrupted'}; {args.out} holds the points finished so "
-                          f"far, re-run the command to resume") from None
-    if summary.interrupted:
-        print(f"railride sweep: {summary.stop_reason}; {args.out} holds the points finished so "
-              f"far, re-run the command to resume", file=sys.stderr)
-    elif not args.quiet:
-        print(f"sweep: {summary.points} points, {summary.ran} run now, {summary.resumed} "
-              f"finished before, {len(summary.failures)} failed, in {summary.wall_s:.1f} s; "
-              f"results in {args.out / 'results.csv'}")
-    return summary.exit_code
+    if stop.is_set():
+        return None
+    with dask_client(args.scheduler, args.workers) as client:
+        return run_sweep(sweep, args.out, client, fmu=fmu, keep_logs=args.keep_logs,
+                         progress=show_progress, on_failure=report,
+                         command=shlex.join(["railride", *sys.argv[1:]]), stop=stop)

@@ -49,6 +49,7 @@ from railride.fmi.simulate import (
     log_bytes,
     simulate,
 )
+from railride.interrupts import SignalStop
 from railride.limits import check_disk_space
 from railride.log.writer import output_names
 from railride_model.parameters import ParameterError
@@ -80,6 +81,8 @@ LOG_FOLDER = "logs"
 OUTPUT_FILES = ("results.csv", "results.parquet", "failures.csv", "manifest.json", STORE_NAME)
 #: how long connecting to a scheduler, and waiting for its first worker, may take [s]
 CONNECT_TIMEOUT_S = 8.0
+#: how often the main thread looks at a sweep's stop event while points run [s]
+STOP_POLL_S = 0.05
 
 
 # -- the grid ---------------------------------------------------------------------------------
@@ -748,7 +751,7 @@ class SweepSummary:
 def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | Path | None = None,
               keep_logs: bool = False, progress: bool = False,
               on_failure: Callable[[str, str], None] | None = None,
-              command: str = "") -> SweepSummary:
+              command: str = "", stop: SignalStop | None = None) -> SweepSummary:
     """Run every point of ``sweep`` not finished before on the workers of ``client``.
 
     Parameters
@@ -771,6 +774,9 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | P
         traceback, which the line leaves out).
     command
         The command line, for the manifest.
+    stop
+        An event that, set (by a signal, :func:`~railride.interrupts.stop_on_signals`), stops
+        the runs like an interrupt; without one, SIGINT and SIGTERM raise as usual.
 
     Returns the :class:`SweepSummary`; the results of every finished point of the grid, this
     call's and earlier ones, are written to ``out_dir`` also when the sweep is interrupted
@@ -799,7 +805,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | P
         if todo:
             with store.appender() as append:
                 failures, ran, stop_reason = _run_points(client, fmu, todo, log_dir, append,
-                                                         progress, on_failure)
+                                                         progress, on_failure, stop)
         runs_wall_s = time.monotonic() - runs_started
         records = store.load()
         summary = SweepSummary(out_dir, len(points), len(points) - len(todo), ran, failures,
@@ -821,12 +827,13 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | P
 
 def _run_points(client: Client, fmu: Path, todo: Sequence[tuple[SweepPoint, str]],
                 log_dir: Path | None, append: Callable[[dict], None], progress: bool,
-                on_failure: Callable[[str, str], None] | None
+                on_failure: Callable[[str, str], None] | None, stop: SignalStop | None
                 ) -> tuple[list[dict], int, str | None]:
     """Submit the points and store each record as it arrives.
 
-    Returns the failed records, the number of records stored and, when SIGINT or SIGTERM
-    stopped the runs, how ("interrupted by SIGTERM"); the runs in flight are then cancelled.
+    Returns the failed records, the number of records stored and, when ``stop`` was set (or,
+    without one, SIGINT or SIGTERM raised), how ("interrupted by SIGTERM"); the runs in flight
+    are then cancelled.
     """
     failures, stored, futures = [], 0, []
     # task names unique to this call: a cluster must not hand back a result it still holds
@@ -840,27 +847,39 @@ def _run_points(client: Client, fmu: Path, todo: Sequence[tuple[SweepPoint, str]
                                  log_dir=None if log_dir is None else str(log_dir), call=call,
                                  key=[f"railride-sweep-{k}-{call}" for _, k in todo])
             by_key = {f.key: (p, k) for f, (p, k) in zip(futures, todo)}
-            for future in as_completed(futures):
-                point, key = by_key[future.key]
-                record = _collect(future, point, key)
-                future.release()  # the record is stored: nothing stays on the cluster
-                append(record)
-                stored += 1
-                if record["status"] != "ok":
-                    failures.append(record)
-                    if on_failure is not None:
-                        # one line per point; the whole error (an FMU's traceback) is the
-                        # record's, in failures.csv
-                        first = (record["error"] or "").strip().splitlines()[:1] or [""]
-                        on_failure(f"point failed ({point.label()}): {first[0]}", record["error"])
-                advance()
+            pending = as_completed(futures)
+            # with a stop event the main thread polls it (a signal only sets it: raised at an
+            # arbitrary instruction, an interrupt can land in a callback of Dask's that
+            # swallows it, such as its garbage-collection diagnosis); without, SIGINT raises
+            while stop is None or not stop.is_set():
+                if pending.is_empty():
+                    return failures, stored, None
+                batch = pending.next_batch(block=stop is None)
+                if not batch:
+                    time.sleep(STOP_POLL_S)
+                for future in batch:
+                    point, key = by_key[future.key]
+                    record = _collect(future, point, key)
+                    future.release()  # the record is stored: nothing stays on the cluster
+                    append(record)
+                    stored += 1
+                    if record["status"] != "ok":
+                        failures.append(record)
+                        if on_failure is not None:
+                            # one line per point; the whole error (an FMU's traceback) is the
+                            # record's, in failures.csv
+                            first = (record["error"] or "").strip().splitlines()[:1] or [""]
+                            on_failure(f"point failed ({point.label()}): {first[0]}",
+                                       record["error"])
+                    advance()
+            reason = stop.reason
         except KeyboardInterrupt as exc:
-            if futures:
-                client.cancel(futures)
-                # the points in flight end after their step (their temporary logs removed)
-                client.run(stop_points, plugin_name, call, on_error="ignore")
-            return failures, stored, str(exc) or "interrupted by SIGINT"
-    return failures, stored, None
+            reason = str(exc) or "interrupted by SIGINT"
+        if futures:
+            client.cancel(futures)
+            # the points in flight end after their step (their temporary logs removed)
+            client.run(stop_points, plugin_name, call, on_error="ignore")
+        return failures, stored, reason
 
 
 def _finished(record: dict | None, keep_logs: bool, out_dir: Path) -> bool:
