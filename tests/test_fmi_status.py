@@ -86,6 +86,11 @@ def _check_logging(slave):
     ("carbody.bending_frequency", 60.0, "carbody.bending_frequency must be from 0 (rigid "
                                         "carbody) to 50 Hz, a carbody's first bending mode "
                                         "[Hz]; got 60.0"),
+    # values within the declared range that would break the model: the model's own checks
+    ("secondary.stiffness", 1e300, "secondary.stiffness must be from 0.0012 to 1.2e+15 N/m, "
+                                   "within a factor 1e+09 of 1.2e+06 N/m"),
+    ("primary.damping", 1e12, "primary.damping must be small enough that the "
+                              "front_bogie_bounce coordinate's damping rate C_ii / M_ii"),
 ])
 def test_bad_parameter_fails_initialisation_with_its_message(slave, name, value, message):
     assert slave.init(**{name: value}) == ERROR
