@@ -429,8 +429,10 @@ def _culprit(params: VehicleParameters, signs: dict, direction: int) -> str:
 
 def _refuse(params: VehicleParameters, signs: dict, direction: int, text: str):
     name = _culprit(params, signs, direction)
+    # a rate too fast wants a smaller stiffness, a larger mass
     raise ParameterError(name, getattr(params, name), UNITS[name],
-                         f"{'small' if direction > 0 else 'large'} enough that {text}")
+                         f"{'small' if direction * signs[name] > 0 else 'large'} enough that "
+                         f"{text}")
 
 
 def check_rates(model: VehicleModel) -> None:
