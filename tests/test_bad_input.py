@@ -816,13 +816,17 @@ CASES_20 = {
              "carbody_pitch coordinate's stiffness rate sqrt(K_ii / M_ii), here 1.47e+04 rad/s"),
             ("bogie.wheelbase=1e-8", "bogie.wheelbase must be large enough that the "
              "front_bogie_pitch coordinate's stiffness rate"),
-            ("primary.damping=1e12", "primary.damping must be small enough that the "
-             "front_bogie_bounce coordinate's damping rate"),
+            # (2 c_zc + 4 c_zb) / m_b = (34440 + 1e13) / 3200 = 3.1e9 1/s
+            ("primary.damping=1e13", "primary.damping must be small enough that the "
+             "front_bogie_bounce coordinate's damping rate C_ii / M_ii, here 3.13e+09 1/s, is "
+             "at most 1e+09 1/s"),
             ("bogie.mass=1e-2", "bogie.mass must be large enough that the front_bogie_bounce "
              "coordinate's stiffness rate"),  # the mass, not the springs, is furthest off
-            ("secondary.damper_series_stiffness=1e11", "secondary.damper_series_stiffness must "
-             "be small enough that the Maxwell damper's relaxation rate k_s / c"))],
-        ((f"{_SET} carbody.bending_frequency=10 --set carbody.bending_damping_ratio=1e6",), 2,
+            # k_s / c = 5e6 / 1e-3 = 5e9 1/s: the damper, furthest off, is named
+            ("secondary.damping=1e-3 --set secondary.damper_series_stiffness=5e6",
+             "secondary.damping must be large enough that the Maxwell damper's relaxation rate "
+             "k_s / c, here 5e+09 1/s, is at most 1e+09 1/s"))],
+        ((f"{_SET} carbody.bending_frequency=10 --set carbody.bending_damping_ratio=1e7",), 2,
          "carbody.bending_damping_ratio must be small enough that the carbody_bending "
          "coordinate's damping rate"),
         (("reference --speed-kmh 100 --damper-series-stiffness 1e300",), 2,

@@ -89,7 +89,7 @@ def _check_logging(slave):
     # values within the declared range that would break the model: the model's own checks
     ("secondary.stiffness", 1e300, "secondary.stiffness must be from 0.0012 to 1.2e+15 N/m, "
                                    "within a factor 1e+09 of 1.2e+06 N/m"),
-    ("primary.damping", 1e12, "primary.damping must be small enough that the "
+    ("primary.damping", 1e13, "primary.damping must be small enough that the "
                               "front_bogie_bounce coordinate's damping rate C_ii / M_ii"),
 ])
 def test_bad_parameter_fails_initialisation_with_its_message(slave, name, value, message):

@@ -388,11 +388,12 @@ def axle_receptance(models, f_hz) -> np.ndarray:
 #: under 1e12, so that the quasi-static start (K q = K_u eta) keeps 4 of its 16 digits.
 STIFFNESS_RATES = (1e-2, 1e4)
 #: the most a damping rate (C_ii / M_ii, a Maxwell damper's k_s / c, a bending mode's
-#: 2 zeta omega) may be [1/s]: at the longest step, 1/60 s, the discretisation's matrix
-#: exponential then has a norm under 2e4, which its scaling and squaring takes in 15 squarings
-#: (each costs an ulp); a damping rate of 1e6 / s relaxes within a microsecond, far below any
-#: step, so a faster one changes nothing the harness can see.
-MAX_DAMPING_RATE = 1e6
+#: 2 zeta omega) may be [1/s]: the discretisation's matrix exponential (scaling and squaring)
+#: loses about eps ||A h|| to rounding, 4e-9 of the state at the harness's longest step, 1/60 s,
+#: for a rate of 1e9 / s; a motion that relaxes within a nanosecond is far below any step, so a
+#: faster one changes nothing the harness can see. (A Maxwell damper of vanishing damping, c ->
+#: 0 at finite mounts, has k_s / c -> infinity: the tests take it down to 1e-6 of Table 4's c.)
+MAX_DAMPING_RATE = 1e9
 
 #: fields of VehicleParameters that raise (+1) or lower (-1) the stiffness and the damping rate
 #: of each coordinate: the culprit named when a rate is out of range
@@ -460,13 +461,14 @@ def check_rates(model: VehicleModel) -> None:
         if not damping[i] <= MAX_DAMPING_RATE:
             _refuse(p, _DAMPING_FIELDS[key], 1, f"the {dof} coordinate's damping rate "
                     f"C_ii / M_ii, here {damping[i]:.3g} 1/s, is at most {MAX_DAMPING_RATE:g} 1/s "
-                    f"(it relaxes within a microsecond, far below any step)")
+                    f"(it relaxes within a nanosecond, far below any step)")
     for e in model.maxwell:
         if not e.series_stiffness / e.damping <= MAX_DAMPING_RATE:
             _refuse(p, {"secondary_damper_series_stiffness": 1, "secondary_damping": -1}, 1,
                     f"the Maxwell damper's relaxation rate k_s / c, here "
                     f"{e.series_stiffness / e.damping:.3g} 1/s, is at most "
-                    f"{MAX_DAMPING_RATE:g} 1/s (faster, it is the Kelvin-Voigt damper, 0)")
+                    f"{MAX_DAMPING_RATE:g} 1/s (it relaxes within a nanosecond, far below "
+                    f"any step)")
 
 
 def geometric_phases(axle_offsets, f_hz, speed) -> np.ndarray:
