@@ -542,7 +542,11 @@ def test_demo_names_its_own_paths(tmp_path, capsys, monkeypatch):
 def _spawn(argv, cwd, tmpdir, limit=None):
     """``python -m railride ARGV`` in ``cwd``, temporary files in ``tmpdir``; optionally under a
     file-size limit (``ulimit -f``) of ``limit`` bytes."""
-    env = {**os.environ, "TMPDIR": str(tmpdir), "PYTHONUNBUFFERED": "1"}
+    # numpy's floating-point warnings fail the command, as in-process runs fail their test
+    # (pyproject.toml's filterwarnings): -W matches the start of the message
+    env = {**os.environ, "TMPDIR": str(tmpdir), "PYTHONUNBUFFERED": "1",
+           "PYTHONWARNINGS": ",".join(f"error:{m} encountered:RuntimeWarning"
+                                      for m in ("overflow", "invalid value", "divide by zero"))}
     preexec = None
     if limit is not None:
         # coverage's own data file (under `coverage run`) would not fit either
@@ -942,3 +946,24 @@ def test_issue20_a_sweep_signalled_at_any_moment_exits_130_with_the_resume_line(
         assert err.count("\n") == 1 and "Traceback" not in err, (name, err)
         assert err.startswith(f"railride sweep: interrupted by {sig.name}; {out} holds the "
                               f"points finished so far, re-run the command to resume"), (name, err)
+
+
+@pytest.mark.parametrize("variable, value, message", [
+    ("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "garbage", "Invalid time unit: garbage"),
+    ("DASK_DISTRIBUTED__WORKER__MEMORY__TARGET", "garbage", "Nanny failed to start"),
+])
+def test_issue20_a_dask_variable_dask_cannot_parse_is_bad_input(runs, tmp_path, variable, value,
+                                                                 message):
+    """Read by Dask when the cluster starts (in a child: dask reads its environment once, at
+    import): exit 2, one line naming the variable, and no sweep folder."""
+    fmu = runs / "artifacts" / "RailVehicle.fmu"
+    out = tmp_path / "s"
+    env = {**os.environ, "TMPDIR": str(tmp_path), variable: value}
+    done = subprocess.run([sys.executable, "-m", "railride", "sweep", "--out", str(out),
+                           "--speeds", "100", "--duration-s", "5", "--workers", "1", "--fmu",
+                           str(fmu)], env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+    assert done.stderr.startswith("railride sweep: error: Dask cannot start with the "
+                                  f"configuration of the environment ({variable}={value!r}")
+    assert message in done.stderr and not out.exists()
