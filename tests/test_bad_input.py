@@ -967,3 +967,26 @@ def test_issue20_a_dask_variable_dask_cannot_parse_is_bad_input(runs, tmp_path, 
     assert done.stderr.startswith("railride sweep: error: Dask cannot start with the "
                                   f"configuration of the environment ({variable}={value!r}")
     assert message in done.stderr and not out.exists()
+
+
+def test_issue20_a_profile_in_mm_under_an_m_header_is_warned_about(tmp_path, capsys):
+    """Levels of +-1.5 'm' (mm read as m): D1 is 1.06 m, beyond any track's (25 mm), and the
+    warning names mm; the same profile in mm, and a rough but real one in m, are not warned
+    about. (Before: D1 = 1.06 m without a word.)"""
+    # a 15.7 m sine of amplitude a: D1 = a / sqrt 2
+    cases = {"mm_as_m.csv": ("level [m]", 1.5, True), "mm.csv": ("level [mm]", 1.5, False),
+             "rough.csv": ("level [m]", 0.03, False)}
+    for name, (header, amplitude, warned) in cases.items():
+        profile = _profile_csv(tmp_path / name, header, amplitude)
+        code, out, err = _run(capsys, ["track", "analyse", profile, "--plot",
+                                       tmp_path / f"{name}.png"])
+        assert code == 0, err
+        warnings = [line for line in err.splitlines() if "warning" in line]
+        if warned:
+            assert warnings == [
+                f"railride track analyse: warning: {profile} (column 'level'): the level's "
+                f"standard deviation in D1 (3-25 m) is 1.06 m, beyond any track's (at most 25 "
+                f"mm); the levels are likely in mm (D1 1.06 mm): state the unit in the header or "
+                f"give --profile-unit mm"], err
+        else:
+            assert warnings == [], err
