@@ -835,9 +835,10 @@ CASES_20 = {
          "coordinate's damping rate"),
         (("reference --speed-kmh 100 --damper-series-stiffness 1e300",), 2,
          "secondary_damper_series_stiffness must be from 0 to 5e+15 N/m"),
-        *[((f"{cmd} --sample-rate-hz {fs}",), 2, "must be <= 1e+06 Hz, a step of at least 1 us") for cmd, fs in ((_SIM, "1e308"), (_SIM, "2e6"),
-                                            ("sweep --out {x}/s --speeds 100", "1e308"),
-                                            ("validate --out {x}/v", "1e7"))],
+        *[((f"{cmd} --sample-rate-hz {fs}",), 2, "must be <= 1e+06 Hz, a step of at least 1 us")
+          for cmd, fs in ((_SIM, "1e308"), (_SIM, "2e6"),
+                          ("sweep --out {x}/s --speeds 100", "1e308"),
+                          ("validate --out {x}/v", "1e7"))],
         ((f"{_SIM} --track-profile {{x}}/huge.csv",), 2,
          "the level must stay within +-10000 m of its reference"),
         (("track analyse {x}/huge.csv",), 2, "got 1e+300 m at position"),

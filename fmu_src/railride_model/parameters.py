@@ -239,8 +239,9 @@ def check_bending_frequency(name: str, value) -> float:
 #: how far from its reference value (:data:`REFERENCE`) a field may lie, either way [-]. Within
 #: it every product the model forms (k a_c^2 / J_c, m_v (2 pi f_v)^2, the Maxwell rate k_s / c,
 #: the matrices' sums) lies between 1e-60 and 1e60 in magnitude, whatever the combination, so
-#: nothing overflows or underflows (doubles reach 1e308); the physically meaningful combinations are narrower still
-#: and are checked on the vehicle's rates (:func:`railride_model.vehicle.check_rates`).
+#: nothing overflows or underflows (doubles reach 1e308); the physically meaningful
+#: combinations are narrower still and are checked on the vehicle's rates
+#: (:func:`railride_model.vehicle.check_rates`).
 MAGNITUDE_FACTOR = 1e9
 
 #: the value a field is measured against: its Table 4 default, or for the fields whose default

@@ -5,9 +5,10 @@ included), so every value is known and distinct; parameters ``fail_at`` (the FMU
 and discards the step that starts at or after it [s]) and ``step_delay`` (wall time slept per step
 [s]) drive the failure and signal tests, and track seed 13 makes a step from t = 0.1 s on
 raise IndexError (a fault in the model's code, which the bridge reports with its Python
-traceback: the sweep's fault tests pick it per point by its seed). ``noop``: the same Real outputs and a ``do_step`` that
-does nothing; built with pythonfmu's own binary (``native=False``) and its default
-``get_real``, it is the floor that ``railride bench`` measures the real FMU against.
+traceback: the sweep's fault tests pick it per point by its seed). ``noop``: the same Real
+outputs and a ``do_step`` that does nothing; built with pythonfmu's own binary
+(``native=False``) and its default ``get_real``, it is the floor that ``railride bench``
+measures the real FMU against.
 """
 
 from __future__ import annotations

@@ -607,7 +607,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
 def _dask_configuration() -> Iterator[None]:
     """Turn the error of a Dask configuration value Dask cannot parse (a DASK_* variable set
     to garbage: KeyError "Invalid time unit", a worker's nanny that fails to start) into bad
-    input naming the variables; with no DASK_* variable set the error is not the user's and stays what it is."""
+    input naming the variables; with no DASK_* variable set the error is not the user's and
+    stays what it is."""
     try:
         yield
     except (KeyError, ValueError, TypeError, RuntimeError) as exc:
@@ -628,8 +629,9 @@ def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = N
 
     The FMU (built first when it is the default one and missing or stale) must be a complete
     FMI 2.0 co-simulation archive with the outputs the log records; ``out_dir`` a folder that
-    can be written and holds no input, and the points of an earlier run that can be read; the logs must fit on their file system (all of them in
-    ``out_dir/logs`` with ``keep_logs``, else one per worker in the temporary folder).
+    can be written and holds no input, and the points of an earlier run that can be read; the
+    logs must fit on their file system (all of them in ``out_dir/logs`` with ``keep_logs``, else
+    one per worker in the temporary folder).
     """
     out_dir = Path(out_dir)
     check_output_dir(out_dir, "--out", inputs=[("FMU", fmu)], names=OUTPUT_FILES)
