@@ -830,6 +830,11 @@ CASES_20 = {
             ("secondary.damping=1e-3 --set secondary.damper_series_stiffness=5e6",
              "secondary.damping must be large enough that the Maxwell damper's relaxation rate "
              "k_s / c, here 5e+09 1/s, is at most 1e+09 1/s"))],
+        ((f"{_SET} carbody.bending_frequency=1e-300",), 2, "carbody.bending_frequency must be 0 "
+         "(rigid carbody) or large enough that the bending mode's own rate 2 pi f_v is at least "
+         "0.01 rad/s (0.00159 Hz"),
+        (("reference --speed-kmh 100 --bending-frequency-hz 1e-300",), 2,
+         "carbody_bending_frequency must be 0 (rigid carbody) or large enough"),
         ((f"{_SET} carbody.bending_frequency=10 --set carbody.bending_damping_ratio=1e7",), 2,
          "carbody.bending_damping_ratio must be small enough that the carbody_bending "
          "coordinate's damping rate"),

@@ -462,6 +462,13 @@ def check_rates(model: VehicleModel) -> None:
             _refuse(p, _DAMPING_FIELDS[key], 1, f"the {dof} coordinate's damping rate "
                     f"C_ii / M_ii, here {damping[i]:.3g} 1/s, is at most {MAX_DAMPING_RATE:g} 1/s "
                     f"(it relaxes within a nanosecond, far below any step)")
+    # the beam's own bending stiffness: the secondary springs, which the bending coordinate's
+    # K_ii also holds, cannot tell bending from bounce at the pivots (the pair is singular)
+    if model.flexible and not 2 * math.pi * p.carbody_bending_frequency >= low:
+        raise ParameterError("carbody_bending_frequency", p.carbody_bending_frequency, "Hz",
+                             f"0 (rigid carbody) or large enough that the bending mode's own "
+                             f"rate 2 pi f_v is at least {low:g} rad/s ({low / (2 * math.pi):.3g} "
+                             f"Hz: a slower mode is no carbody's)")
     for e in model.maxwell:
         if not e.series_stiffness / e.damping <= MAX_DAMPING_RATE:
             _refuse(p, {"secondary_damper_series_stiffness": 1, "secondary_damping": -1}, 1,
