@@ -22,8 +22,9 @@ import sys
 import tempfile
 import threading
 import time
+import traceback
 import uuid
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
@@ -42,12 +43,13 @@ from railride.files import (atomic_output, check_output_dir, make_dir, pyplot, s
                             write_csv, write_text)
 from railride.fmi.runner import FmuRunner, check_fmu
 from railride.fmi.simulate import (
-    MIN_SAMPLE_RATE_HZ,
     SimulationConfig,
+    check_sample_rate,
     check_speed_kmh,
     log_bytes,
     simulate,
 )
+from railride.interrupts import SignalStop
 from railride.limits import check_disk_space
 from railride.log.writer import output_names
 from railride_model.parameters import ParameterError
@@ -79,6 +81,8 @@ LOG_FOLDER = "logs"
 OUTPUT_FILES = ("results.csv", "results.parquet", "failures.csv", "manifest.json", STORE_NAME)
 #: how long connecting to a scheduler, and waiting for its first worker, may take [s]
 CONNECT_TIMEOUT_S = 8.0
+#: how often the main thread looks at a sweep's stop event while points run [s]
+STOP_POLL_S = 0.05
 
 
 # -- the grid ---------------------------------------------------------------------------------
@@ -282,9 +286,7 @@ class Sweep:
         if self.method not in METHODS:
             raise UserError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}")
         fs, duration, record = self.sample_rate_hz, self.duration_s, self.record_s
-        if not (math.isfinite(fs) and fs >= MIN_SAMPLE_RATE_HZ):
-            raise UserError(f"sample rate must be >= {MIN_SAMPLE_RATE_HZ:g} Hz to cover the 30 Hz "
-                            f"band [Hz]; got {fs:g}")
+        check_sample_rate(fs)
         if not (math.isfinite(record) and record > 0):
             raise UserError(f"record length must be positive and finite [s]; got {record:g}")
         if not (math.isfinite(duration) and duration >= record):
@@ -381,7 +383,7 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
     except (UserError, ParameterError) as exc:
         record["error"] = str(exc)
     except Exception as exc:  # a bug must cost one point, not the sweep; the type says where
-        record["error"] = f"{type(exc).__name__}: {exc}"
+        record["error"] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
     finally:
         if keep_log and log.exists():
             record["log"] = str(log)
@@ -576,7 +578,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         address = scheduler_address(scheduler)
         probe_scheduler(address)
         try:
-            client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+            with _dask_configuration():
+                client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
         except (OSError, TimeoutError) as exc:
             raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
         with client:
@@ -588,12 +591,36 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             yield client
         return
     n = check_workers(workers)
-    # the scheduler's HTTP server starts in any case: a free port, as 8787 may be another's
-    with dask.config.set({"distributed.worker.profile.enabled": False}), \
-            LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                         dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster, \
-            Client(cluster) as client:
+    with ExitStack() as stack:
+        with _dask_configuration():
+            stack.enter_context(dask.config.set({"distributed.worker.profile.enabled": False}))
+            # the scheduler's HTTP server starts in any case: a free port, as 8787 may be
+            # another's
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                silence_logs=logging.CRITICAL))
+            client = stack.enter_context(Client(cluster))
         yield client
+
+
+@contextmanager
+def _dask_configuration() -> Iterator[None]:
+    """Turn the error of a Dask configuration value Dask cannot parse (a DASK_* variable set
+    to garbage: KeyError "Invalid time unit", a worker's nanny that fails to start) into bad
+    input naming the variables; with no DASK_* variable set the error is not the user's and
+    stays what it is."""
+    try:
+        yield
+    except (KeyError, ValueError, TypeError, RuntimeError) as exc:
+        # (RuntimeError: a worker's nanny, which parses its own configuration, failed to start)
+        given = ", ".join(f"{k}={v!r}" for k, v in sorted(os.environ.items())
+                          if k.startswith("DASK_"))
+        if not given:
+            raise
+        reason = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
+        # its first sentence: Dask goes on to list every unit it knows
+        raise UserError(f"Dask cannot start with the configuration of the environment "
+                        f"({given}): {reason.split('. ')[0]}") from None
 
 
 def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = None,
@@ -602,11 +629,13 @@ def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = N
 
     The FMU (built first when it is the default one and missing or stale) must be a complete
     FMI 2.0 co-simulation archive with the outputs the log records; ``out_dir`` a folder that
-    can be written and holds no input; the logs must fit on their file system (all of them in
-    ``out_dir/logs`` with ``keep_logs``, else one per worker in the temporary folder).
+    can be written and holds no input, and the points of an earlier run that can be read; the
+    logs must fit on their file system (all of them in ``out_dir/logs`` with ``keep_logs``, else
+    one per worker in the temporary folder).
     """
     out_dir = Path(out_dir)
     check_output_dir(out_dir, "--out", inputs=[("FMU", fmu)], names=OUTPUT_FILES)
+    PointStore(out_dir / STORE_NAME).load()  # the points of an earlier run, readable
     fmu = ensure_fmu(fmu)
     md = check_fmu(fmu)
     names = {v.name for v in md.modelVariables}
@@ -644,8 +673,16 @@ class PointStore:
         records: dict[str, dict] = {}
         if not self.path.exists():
             return records
-        with open(self.path, encoding="utf-8") as stream:
-            for line in stream:
+        with open(self.path, "rb") as stream:
+            for number, raw in enumerate(stream, 1):
+                try:
+                    # railride writes ASCII (json.dumps escapes the rest) and a kill cuts a
+                    # line short, never into bytes that are not UTF-8: such a file is another's
+                    line = raw.decode("utf-8")
+                except UnicodeDecodeError as exc:
+                    raise UserError(f"{self.path} is not a sweep's record: line {number} holds "
+                                    f"the byte 0x{raw[exc.start]:02x}, not text railride "
+                                    f"writes; move it away to start afresh") from None
                 try:
                     record = json.loads(line)
                 except json.JSONDecodeError:
@@ -715,7 +752,8 @@ class SweepSummary:
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | Path | None = None,
               keep_logs: bool = False, progress: bool = False,
-              on_failure: Callable[[str], None] | None = None, command: str = "") -> SweepSummary:
+              on_failure: Callable[[str, str], None] | None = None,
+              command: str = "", stop: SignalStop | None = None) -> SweepSummary:
     """Run every point of ``sweep`` not finished before on the workers of ``client``.
 
     Parameters
@@ -734,9 +772,13 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | P
     progress
         Show a progress bar over runs, with ETA, on stderr.
     on_failure
-        Called with one line for each point that fails.
+        Called for each point that fails with one line and the whole error (an FMU's
+        traceback, which the line leaves out).
     command
         The command line, for the manifest.
+    stop
+        An event that, set (by a signal, :func:`~railride.interrupts.stop_on_signals`), stops
+        the runs like an interrupt; without one, SIGINT and SIGTERM raise as usual.
 
     Returns the :class:`SweepSummary`; the results of every finished point of the grid, this
     call's and earlier ones, are written to ``out_dir`` also when the sweep is interrupted
@@ -765,7 +807,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | P
         if todo:
             with store.appender() as append:
                 failures, ran, stop_reason = _run_points(client, fmu, todo, log_dir, append,
-                                                         progress, on_failure)
+                                                         progress, on_failure, stop)
         runs_wall_s = time.monotonic() - runs_started
         records = store.load()
         summary = SweepSummary(out_dir, len(points), len(points) - len(todo), ran, failures,
@@ -787,11 +829,13 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, client: Client, *, fmu: str | P
 
 def _run_points(client: Client, fmu: Path, todo: Sequence[tuple[SweepPoint, str]],
                 log_dir: Path | None, append: Callable[[dict], None], progress: bool,
-                on_failure: Callable[[str], None] | None) -> tuple[list[dict], int, str | None]:
+                on_failure: Callable[[str, str], None] | None, stop: SignalStop | None
+                ) -> tuple[list[dict], int, str | None]:
     """Submit the points and store each record as it arrives.
 
-    Returns the failed records, the number of records stored and, when SIGINT or SIGTERM
-    stopped the runs, how ("interrupted by SIGTERM"); the runs in flight are then cancelled.
+    Returns the failed records, the number of records stored and, when ``stop`` was set (or,
+    without one, SIGINT or SIGTERM raised), how ("interrupted by SIGTERM"); the runs in flight
+    are then cancelled.
     """
     failures, stored, futures = [], 0, []
     # task names unique to this call: a cluster must not hand back a result it still holds
@@ -805,24 +849,39 @@ def _run_points(client: Client, fmu: Path, todo: Sequence[tuple[SweepPoint, str]
                                  log_dir=None if log_dir is None else str(log_dir), call=call,
                                  key=[f"railride-sweep-{k}-{call}" for _, k in todo])
             by_key = {f.key: (p, k) for f, (p, k) in zip(futures, todo)}
-            for future in as_completed(futures):
-                point, key = by_key[future.key]
-                record = _collect(future, point, key)
-                future.release()  # the record is stored: nothing stays on the cluster
-                append(record)
-                stored += 1
-                if record["status"] != "ok":
-                    failures.append(record)
-                    if on_failure is not None:
-                        on_failure(f"point failed ({point.label()}): {record['error']}")
-                advance()
+            pending = as_completed(futures)
+            # with a stop event the main thread polls it (a signal only sets it: raised at an
+            # arbitrary instruction, an interrupt can land in a callback of Dask's that
+            # swallows it, such as its garbage-collection diagnosis); without, SIGINT raises
+            while stop is None or not stop.is_set():
+                if pending.is_empty():
+                    return failures, stored, None
+                batch = pending.next_batch(block=stop is None)
+                if not batch:
+                    time.sleep(STOP_POLL_S)
+                for future in batch:
+                    point, key = by_key[future.key]
+                    record = _collect(future, point, key)
+                    future.release()  # the record is stored: nothing stays on the cluster
+                    append(record)
+                    stored += 1
+                    if record["status"] != "ok":
+                        failures.append(record)
+                        if on_failure is not None:
+                            # one line per point; the whole error (an FMU's traceback) is the
+                            # record's, in failures.csv
+                            first = (record["error"] or "").strip().splitlines()[:1] or [""]
+                            on_failure(f"point failed ({point.label()}): {first[0]}",
+                                       record["error"])
+                    advance()
+            reason = stop.reason
         except KeyboardInterrupt as exc:
-            if futures:
-                client.cancel(futures)
-                # the points in flight end after their step (their temporary logs removed)
-                client.run(stop_points, plugin_name, call, on_error="ignore")
-            return failures, stored, str(exc) or "interrupted by SIGINT"
-    return failures, stored, None
+            reason = str(exc) or "interrupted by SIGINT"
+        if futures:
+            client.cancel(futures)
+            # the points in flight end after their step (their temporary logs removed)
+            client.run(stop_points, plugin_name, call, on_error="ignore")
+        return failures, stored, reason
 
 
 def _finished(record: dict | None, keep_logs: bool, out_dir: Path) -> bool:
