@@ -1,5 +1,7 @@
 """Exact discretisation: closed-form steady state, exactness for cubic inputs, stability."""
 
+import math
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -136,6 +138,10 @@ def test_stable_for_any_step(model, h):
     assert np.abs(np.linalg.eigvals(step.Phi)).max() < 1
 
 
-def test_rejects_bad_step(model):
-    with pytest.raises(ValueError, match=r"step size must be positive and finite \[s\]; got -0.1"):
-        discretise(model.state_space(), -0.1)
+@pytest.mark.parametrize("h", [-0.1, 0.0, 1e-300, 9.9e-10, math.nan])
+def test_rejects_bad_step(model, h):
+    # 1e-300 s passes a check for positive steps, but its h^2 underflows to 0 in the Hermite
+    # coefficients (a ZeroDivisionError before)
+    with pytest.raises(ValueError, match=r"step size must be at least 1e-09 s and finite \[s\]; "
+                                         rf"got {h!r}"):
+        discretise(model.state_space(), h)

@@ -331,7 +331,10 @@ class Server:
     def engine(self, r: Reader, out: Writer) -> int:
         """The host asks for an engine for steps of h from t on (OK), or takes no more steps
         itself (DISCARD: the runtime will take the step)."""
-        found = self.bridge.engine(r.f64(), r.f64()) if self.capacity[3] else None
+        try:
+            found = self.bridge.engine(r.f64(), r.f64()) if self.capacity[3] else None
+        except Exception:  # noqa: BLE001 - the step the slave cannot take: the runtime takes
+            found = None   # it and reports why (fmi2DoStep's status and message)
         self._write_engine(found)
         return OK if self.engine is not None else DISCARD
 

@@ -39,6 +39,9 @@ from .linalg import expm
 from .vehicle import N_AXLES, StateSpace
 
 HOLDS = ("hermite", "zoh")
+#: shortest step size [s]: log times are integer nanoseconds, and far below it the powers of h
+#: of the Hermite hold underflow
+MIN_STEP_S = 1e-9
 
 
 @dataclass(frozen=True)
@@ -60,8 +63,10 @@ class DiscreteStep:
 
 def discretise(ss: StateSpace, step_size: float, hold: str = "hermite") -> DiscreteStep:
     """Discretise ``ss`` exactly for step ``step_size`` [s] under ``hold`` (see module doc)."""
-    if not (np.isfinite(step_size) and step_size > 0):
-        raise ValueError(f"step size must be positive and finite [s]; got {step_size!r}")
+    # below a nanosecond the Hermite coefficients' powers of h underflow (1e-300 s: h^2 = 0)
+    if not (np.isfinite(step_size) and step_size >= MIN_STEP_S):
+        raise ValueError(f"step size must be at least {MIN_STEP_S:g} s and finite [s]; "
+                         f"got {step_size!r}")
     if hold not in HOLDS:
         raise ValueError(f"hold must be one of {HOLDS}; got {hold!r}")
     n = ss.A.shape[0]
