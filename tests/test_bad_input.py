@@ -1180,7 +1180,7 @@ _SIM = "simulate --fmu {fmu} --out {x}/x.mcap"
 _SET = _SIM + " --set"
 
 #: class -> [(argv, exit code, text the one line must contain)]
-CASES_20 = {
+CASES_20_VALUES = {
     # -- values that pass a range check but break the model (the model's own checks)
     "model values": [
         *[((f"{_SET} {setting}",), 2, message) for setting, message in (
@@ -1288,21 +1288,22 @@ CASES_20 = {
 }
 
 
-def _argv20(words, ws: Path, ws20: Path) -> list[str]:
+def _argv20_values(words, ws: Path, ws20: Path) -> list[str]:
     """A case's words: one item with spaces is split (``""`` and ``" "`` items are kept)."""
     if len(words) == 1:
         words = words[0].split(" ")
     return [word.format(w=ws, x=ws20, fmu=ws / "v.fmu") for word in words]
 
 
-_CASES_20 = [(kind, *case) for kind, cases in CASES_20.items() for case in cases]
+_CASES_20_VALUES = [(kind, *case) for kind, cases in CASES_20_VALUES.items() for case in cases]
 
 
-@pytest.mark.parametrize("kind, words, code, message", _CASES_20,
-                         ids=[f"{kind}: {' '.join(words)}"[:100] for kind, words, *_ in _CASES_20])
+@pytest.mark.parametrize("kind, words, code, message", _CASES_20_VALUES,
+                         ids=[f"{kind}: {' '.join(words)}"[:100]
+                              for kind, words, *_ in _CASES_20_VALUES])
 def test_issue20_bad_input_is_one_line_and_changes_nothing(ws, ws20, capsys, kind, words, code,
                                                            message):
-    argv = _argv20(words, ws, ws20)
+    argv = _argv20_values(words, ws, ws20)
     before = (_snapshot(ws), _snapshot(ws20))
     got, _, err = _run(capsys, argv)
     _check_one_line(got, err, code, argv[0], message)

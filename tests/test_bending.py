@@ -11,6 +11,7 @@ from railride_model.parameters import ParameterError, VehicleParameters
 from railride_model.simulation import VehicleSimulator, make_track, output_table
 from railride_model.vehicle import BETA_L, VehicleModel, bending_mode_shape, bending_shape_at
 from test_discretise import harmonic_steady_state
+from test_simulation import assert_ahead_equals_single
 
 FS = 500.0
 FREQS = np.geomspace(0.5, 30, 25)
@@ -411,8 +412,9 @@ def test_fmu_runs_the_flexible_model_with_its_maxwell_dampers(built_fmu):
     for k in range(n):
         sim.step(k * h, h)
         rows.append(sim.output_values())
-    # the FMU runs the same code on the same inputs: identical to the last bit
-    np.testing.assert_array_equal(recorder.recorded, np.array(rows))
+    # the FMU's host steps the model's own discretisation and track in C: the same numbers
+    # but for the order of the sums in each product (test_simulation's tolerance)
+    assert_ahead_equals_single(recorder.recorded, np.array(rows))
     bending = recorder.recorded[:, names.index("carbody.bending")]
     assert np.abs(bending).max() > 0
 

@@ -23,6 +23,7 @@ test_an_fmu_recording_the_building_python_fails_there shows why: the places do h
 from __future__ import annotations
 
 import ctypes
+import gc
 import json
 import os
 import re
@@ -154,12 +155,16 @@ def reference(fmu) -> Reference:
 
     rows = [stepper.step(0, H)]
     spawned |= descendants() - before   # a runtime started at the first step
+    # the host's own garbage collector runs the callbacks of the host's libraries (hypothesis
+    # registers one in the suite): not the FMU's Python, so no collection while profiling
+    gc.disable()
     sys.setprofile(profile)
     try:
         for k in range(1, N):
             rows.append(stepper.step(k, H))
     finally:
         sys.setprofile(None)
+        gc.enable()
     stepper.close()
     assert stepper.outputs == fmu.outputs
     return Reference(np.array(rows), calls, spawned)

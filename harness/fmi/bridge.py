@@ -99,7 +99,10 @@ def _compile(compiler: str, out_dir: Path, model_identifier: str) -> list[Path]:
             # relative names in a scratch folder: no path of this machine ends up in the binary
             command = [*compiler.split(), *_CFLAGS, *kind, f"-frandom-seed={target}",
                        f"-I{_fmi_headers()}", *includes, "-o", target, source, *libs]
-            done = subprocess.run(command, cwd=tmp, capture_output=True, text=True)
+            # the compiler's own temporary files go into the scratch folder too, so that an
+            # interrupted build leaves none behind
+            done = subprocess.run(command, cwd=tmp, capture_output=True, text=True,
+                                  env={**os.environ, "TMPDIR": tmp})
             if done.returncode != 0:
                 raise RuntimeError(f"{' '.join(command)} failed:\n{done.stderr.strip()}")
             out = out_dir / target

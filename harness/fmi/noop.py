@@ -8,6 +8,7 @@ compiler and flags (:func:`.bridge.find_compiler`), so that the two differ by wh
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import tempfile
@@ -67,7 +68,8 @@ def build_noop_c_fmu(out: str | Path, outputs: Sequence[tuple[str, str]],
         command = [*compiler.split(), *_CFLAGS, "-shared", "-fPIC",
                    f"-DN_REALS={len(outputs) + len(inputs)}", f"-I{_fmi_headers()}", "-o",
                    target, SOURCE.name]
-        done = subprocess.run(command, cwd=tmp, capture_output=True, text=True)
+        done = subprocess.run(command, cwd=tmp, capture_output=True, text=True,
+                              env={**os.environ, "TMPDIR": tmp})
         if done.returncode != 0:
             raise RuntimeError(f"{' '.join(command)} failed:\n{done.stderr.strip()}")
         entries = {"modelDescription.xml": _model_description(outputs, inputs, guid).encode(),

@@ -301,12 +301,29 @@ def probe(server_modules: tuple[str, ...] = SERVER_MODULES) -> Probe:
     return Probe(found["modules"], tuple(found["maps"]), found["outputs"])
 
 
-def _compile(source: Path, shown_as: str, scratch: Path) -> bytes:
-    """Sourceless, unchecked hash-based bytecode of ``source``; tracebacks show ``shown_as``."""
-    target = scratch / "module.pyc"
-    py_compile.compile(str(source), cfile=str(target), dfile=shown_as, doraise=True,
+_COMPILE = """import py_compile, sys
+jobs = sys.argv[1:]
+for source, shown, target in zip(jobs[0::3], jobs[1::3], jobs[2::3]):
+    py_compile.compile(source, cfile=target, dfile=shown, doraise=True,
                        invalidation_mode=py_compile.PycInvalidationMode.UNCHECKED_HASH)
-    return target.read_bytes()
+"""
+
+
+def _compile(jobs: list[tuple[Path, str]], scratch: Path) -> list[bytes]:
+    """Sourceless, unchecked hash-based bytecode of each (source, name shown in tracebacks).
+
+    In a fresh interpreter with a fixed hash seed: marshal writes an object by reference where
+    its reference count is above one, and a set's items in hash order, so that bytecode
+    compiled in a process with another history (a test session's, say) has other bytes.
+    """
+    targets = [scratch / f"{i}.pyc" for i in range(len(jobs))]
+    arguments = [str(a) for (source, shown), target in zip(jobs, targets)
+                 for a in (source, shown, target)]
+    done = subprocess.run([sys.executable, "-I", "-S", "-c", _COMPILE, *arguments],
+                          capture_output=True, text=True, env={"PYTHONHASHSEED": "0"})
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling the runtime's modules failed: {done.stderr.strip()}")
+    return [target.read_bytes() for target in targets]
 
 
 def _stored_zip(members: dict[str, bytes]) -> bytes:
@@ -385,6 +402,7 @@ def runtime_entries(python_probe: Probe | None = None, *, sourceless: bool = Tru
     entries: dict[str, bytes] = {}
     sources: dict[str, Path] = {}
     stdlib_members: dict[str, bytes] = {}
+    compiled: list[tuple[dict, str, Path, str]] = []  # (where, entry name, source, shown as)
     package_dirs: set[tuple[Path, Path]] = set()  # (site dir, package folder)
     files = {Path(f).resolve() for name, f in found.modules.items()
              if f is not None and name != "__main__"}
@@ -402,14 +420,14 @@ def runtime_entries(python_probe: Probe | None = None, *, sourceless: bool = Tru
             elif file.is_relative_to(stdlib) and file.suffix == ".py" \
                     and "site-packages" not in file.relative_to(stdlib).parts:
                 shown = file.relative_to(stdlib).as_posix()
-                stdlib_members[shown[:-3] + ".pyc"] = _compile(file, shown, scratch)
+                compiled.append((stdlib_members, shown[:-3] + ".pyc", file, shown))
             elif (base := next((s for s in sites if file.is_relative_to(s)), None)) is not None:
                 relative = file.relative_to(base).as_posix()
                 if file.parent != base:  # a package's folder, not site-packages itself
                     package_dirs.add((base, file.parent))
                 if file.suffix == ".py" and sourceless:
                     name = f"{layout.site_packages}/{relative[:-3]}.pyc"
-                    entries[name] = _compile(file, relative, scratch)
+                    compiled.append((entries, name, file, relative))
                 else:
                     name = f"{layout.site_packages}/{relative}"
                     entries[name], sources[name] = file.read_bytes(), file
@@ -422,6 +440,9 @@ def runtime_entries(python_probe: Probe | None = None, *, sourceless: bool = Tru
                 if not TEST_EXTENSIONS.search(extension.name.split(".")[0]):
                     name = f"{layout.site_packages}/{extension.relative_to(base).as_posix()}"
                     entries[name], sources[name] = extension.read_bytes(), extension
+        codes = _compile([(source, shown) for _, _, source, shown in compiled], scratch)
+        for (where, name, _, _), code in zip(compiled, codes):
+            where[name] = code
         entries[layout.stdlib_zip] = _stored_zip(stdlib_members)
         library = _python_library()
         entries[layout.library], sources[layout.library] = _stripped(library, scratch), library
