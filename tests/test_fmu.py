@@ -324,8 +324,9 @@ FMI_ERROR = 3
 
 def _fmu_with_a_failing_model(folder):
     """The FMU built from a copy of the model whose step raises ZeroDivisionError from t = 0.1 s
-    on, every step taken by the model itself (no steps computed ahead); machine-bound, which is
-    quick to build and runs the model the same way."""
+    on, every step taken by the model itself (AHEAD_STEPS = 0: the host's engine gets no track
+    ahead, so it hands each step to the model); machine-bound, which is quick to build and runs
+    the model the same way."""
     import shutil
 
     import railride.fmi.build as build
