@@ -32,3 +32,13 @@ def built_fmu(tmp_path_factory):
     from railride.fmi.build import build_fmu
 
     return build_fmu(tmp_path_factory.mktemp("fmu") / "RailVehicle.fmu", native=True)
+
+
+@pytest.fixture(scope="session")
+def skyhook_fmu(tmp_path_factory):
+    """The Skyhook controller FMU built from the current sources, with the native bridge and
+    this machine's Python (the runtime probe drives the vehicle's slave only)."""
+    from railride.fmi.build import build_fmu
+
+    return build_fmu(tmp_path_factory.mktemp("skyhook") / "Skyhook.fmu", model="skyhook",
+                     native=True, runtime="machine")

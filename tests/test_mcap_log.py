@@ -45,7 +45,7 @@ def write_log(path, samples, *, step_size_s=0.002, block=97, **options):
 
 
 def columns(log):
-    """The log's fields back in output_names() column order: (samples, 21)."""
+    """The log's fields back in output_names() column order: (samples, 23)."""
     return np.column_stack([log[t.name].fields[f.name] for t in RIDE_TOPICS for f in t.fields])
 
 
@@ -59,12 +59,13 @@ def test_topic_layout_is_the_contracts():
     assert layout == {
         "/carbody/acceleration": ["centre", "front", "rear", "point"],
         "/carbody/motion": ["bounce", "pitch", "bending"],
+        "/carbody/velocity": ["front", "rear"],
         "/bogies": ["front_bounce", "front_pitch", "rear_bounce", "rear_pitch"],
         "/suspension/secondary": ["front", "rear"],
         "/suspension/primary": ["axle1", "axle2", "axle3", "axle4"],
         "/track": ["axle1", "axle2", "axle3", "axle4"],
     }
-    assert len(set(output_names())) == N_FIELDS == 21
+    assert len(set(output_names())) == N_FIELDS == 23
 
 
 @settings(max_examples=25, deadline=None)

@@ -45,7 +45,7 @@ def cli(capsys, *argv):
 
 
 def columns(log):
-    """The log's fields in output_names() order: (samples, 21)."""
+    """The log's fields in output_names() order: (samples, 23)."""
     return np.column_stack([log[t.name].fields[f.name] for t in RIDE_TOPICS for f in t.fields])
 
 
@@ -179,7 +179,7 @@ def test_fmu_error_is_shown_and_the_log_finished(stub, tmp_path, capsys):
     assert "stub failure at t = 0.5 s" in log.metadata["railride.stop"]["reason"]
     np.testing.assert_array_equal(columns(log), expected_outputs(250, H))
     with open(out, "rb") as stream:
-        assert make_reader(stream).get_summary().statistics.message_count == 251 * 6
+        assert make_reader(stream).get_summary().statistics.message_count == 251 * len(RIDE_TOPICS)
 
 
 def spawn_simulate(fmu, out, *extra):
@@ -215,8 +215,8 @@ def test_signal_stops_after_the_step_and_finishes_the_log(stub, tmp_path, signum
     np.testing.assert_array_equal(columns(log), expected_outputs(samples - 1, H))
     with open(out, "rb") as stream:
         reader = make_reader(stream, validate_crcs=True)
-        assert reader.get_summary().statistics.message_count == samples * 6
-        assert sum(1 for _ in reader.iter_messages()) == samples * 6
+        assert reader.get_summary().statistics.message_count == samples * len(RIDE_TOPICS)
+        assert sum(1 for _ in reader.iter_messages()) == samples * len(RIDE_TOPICS)
 
 
 def test_sigkilled_writer_leaves_its_completed_chunks(stub, tmp_path):

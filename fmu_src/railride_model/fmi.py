@@ -47,6 +47,21 @@ UNIT_DEFINITIONS = {
 }
 
 
+def complete_model_description(root: Element) -> Element:
+    """pythonfmu's model description with ``UnitDefinitions`` and ``InitialUnknowns`` added."""
+    position = list(root).index(root.find("CoSimulation")) + 1
+    units = Element("UnitDefinitions")
+    for name, exponents in UNIT_DEFINITIONS.items():
+        SubElement(SubElement(units, "Unit", name=name), "BaseUnit",
+                   {k: str(v) for k, v in exponents.items()})
+    root.insert(position, units)
+    structure = root.find("ModelStructure")
+    outputs = structure.find("Outputs")
+    initial = SubElement(structure, "InitialUnknowns")
+    for unknown in outputs:
+        SubElement(initial, "Unknown", index=unknown.get("index"))
+    return root
+
 
 def _set_bounds(node: Element, kind: str, bounds: tuple) -> Element:
     for attribute, bound in zip(("min", "max"), bounds):
@@ -197,20 +212,7 @@ class RailVehicle(Fmi2Slave):
 
     # -- model description --------------------------------------------------
     def to_xml(self, model_options=dict()) -> Element:
-        root = super().to_xml(model_options)
-        children = list(root)
-        position = children.index(root.find("CoSimulation")) + 1
-        units = Element("UnitDefinitions")
-        for name, exponents in UNIT_DEFINITIONS.items():
-            SubElement(SubElement(units, "Unit", name=name), "BaseUnit",
-                       {k: str(v) for k, v in exponents.items()})
-        root.insert(position, units)
-        structure = root.find("ModelStructure")
-        outputs = structure.find("Outputs")
-        initial = SubElement(structure, "InitialUnknowns")
-        for unknown in outputs:
-            SubElement(initial, "Unknown", index=unknown.get("index"))
-        return root
+        return complete_model_description(super().to_xml(model_options))
 
     # -- life cycle ---------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):

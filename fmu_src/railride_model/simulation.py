@@ -74,6 +74,9 @@ def output_table(model: VehicleModel, point_x: float) -> tuple[tuple[Output, ...
 
     ``x`` is the state ``[q, q', F]`` and ``u`` the 10 inputs of :meth:`VehicleModel.state_space`.
     The outputs are the same for every model; ``carbody.bending`` is 0 for the rigid carbody.
+    ``carbody.vel_front`` and ``carbody.vel_rear`` [m/s] are the rates of the displacements
+    ``carbody_point_row(x) @ q`` above the pivots (eq. 35 differentiated; the bending term
+    included), rows of the state's velocity part ``q'``.
 
     Parameters
     ----------
@@ -130,6 +133,13 @@ def output_table(model: VehicleModel, point_x: float) -> tuple[tuple[Output, ...
         ru[j] = 1.0
         add(f"track.z_axle{j + 1}", "m", f"Track vertical irregularity at axle {j + 1}",
             np.zeros(model.n_states), ru)
+    # absolute vertical velocities above the pivots, what a skyhook controller measures; last,
+    # so that the value references of the outputs before them stay those of earlier FMUs
+    for label, x, where in points[1:3]:
+        row = np.zeros(model.n_states)
+        row[model.n_dof:2 * model.n_dof] = model.carbody_point_row(x)
+        add(f"carbody.vel_{label}", "m/s", f"Carbody absolute vertical velocity {where}, "
+            "positive up", row)
     return tuple(outputs), np.array(rows_x), np.array(rows_u)
 
 

@@ -161,9 +161,17 @@ class VehicleModel:
     ----------
     params
         Vehicle parameters (Table 4 by default).
+    secondary_feedback
+        Active secondary suspension, for the frequency domain only: ``K(f_hz)``, the actuator
+        force of each bogie per unit absolute vertical velocity of the carbody above its pivot
+        [N s/m], complex, the shape of ``f_hz`` (e.g. the skyhook controller's
+        :meth:`~.skyhook.SkyhookParameters.force_per_velocity`). :func:`axle_receptance` closes
+        the loop ``f = K v`` with it; the time domain (:meth:`state_space`) leaves the actuator
+        forces as inputs, which another FMU drives. None: the passive vehicle.
     """
 
-    def __init__(self, params: VehicleParameters | None = None):
+    def __init__(self, params: VehicleParameters | None = None, secondary_feedback=None):
+        self.secondary_feedback = secondary_feedback
         self.params = params = params or VehicleParameters()
         a_c, a_b = params.a_c, params.a_b
         self.axle_offsets = np.array([a_c + a_b, a_c - a_b, -a_c + a_b, -a_c - a_b])
@@ -344,7 +352,11 @@ def axle_receptance(models, f_hz) -> np.ndarray:
     Returns ``R`` of shape ``(len(models),) + f.shape + (n_dof, 4)``: the complex amplitude of
     ``q`` when axle j moves as ``exp(i omega t)`` (its velocity ``i omega exp(i omega t)``)
     and the others are still [m/m, rad/m]. One batched solve of
-    ``(-omega^2 M + i omega C + K) R = K_u + i omega C_u``. Maxwell dampers are condensed out
+    ``(-omega^2 M + i omega C + K) R = K_u + i omega C_u``. An active secondary suspension
+    (``secondary_feedback`` K of a model) applies the forces ``f = K(f) i omega P q``, P the
+    rows of the carbody's displacement above the two pivots (:meth:`VehicleModel.
+    carbody_point_row`), through the actuators' input matrix G_f, which adds
+    ``-i omega K G_f P`` to the dynamic stiffness. Maxwell dampers are condensed out
     of the same matrices: their forces ``F = (i omega - A_mm)^-1 i omega (A_mv q + B_mv eta)``
     add ``i omega G_m (i omega - A_mm)^-1 A_mv`` to the dynamic stiffness and
     ``-i omega G_m (i omega - A_mm)^-1 B_mv`` to the right-hand side. The models must share
@@ -376,6 +388,15 @@ def axle_receptance(models, f_hz) -> np.ndarray:
         n = models[0].n_dof
         dyn = dyn + g_m @ relax[..., :n]
         rhs = rhs - g_m @ relax[..., n:]
+    if any(m.secondary_feedback is not None for m in models):
+        f = np.asarray(f_hz, dtype=float)
+        gains = np.stack([np.zeros(f.shape, complex) if m.secondary_feedback is None
+                          else np.broadcast_to(m.secondary_feedback(f), f.shape)
+                          for m in models])[..., None, None]
+        pivots = np.stack([[m.carbody_point_row(m.point_front), m.carbody_point_row(m.point_rear)]
+                           for m in models])                                # (m, 2, n)
+        actuated = (stack("G_f") @ pivots[(slice(None),) + (None,) * f.ndim])  # (m, f..., n, n)
+        dyn = dyn - 1j * w * gains * actuated
     return np.linalg.solve(dyn, rhs)
 
 

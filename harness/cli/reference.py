@@ -5,7 +5,9 @@ geometric phases of the four axles and the track spectrum (--track-spectrum); Wz
 post-processor's methods (railride wz), RMS by eq. (47). By default: all three
 points, both indices, the energy method, good track, Table 4 damping, 160 km/h, the
 paper's rigid carbody; --bending-frequency-hz gives the flexible carbody (one or several
-bending frequencies), --damper-series-stiffness the secondary dampers' mounts.
+bending frequencies), --damper-series-stiffness the secondary dampers' mounts;
+--skyhook-gain-ns-m the closed loop of skyhook control (railride build-fmu --model skyhook),
+with the co-simulation's one-step delay (--coupling-step-s).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import itertools
 import json
 import math
 import sys
+from dataclasses import replace
 
 from railride.carbody import with_carbody
 from railride.cli.args import (
@@ -32,6 +35,7 @@ from railride.comfort.ride_index import BAND_HZ, INDICES, METHODS, rating
 from railride.errors import UserError
 from railride.limits import check_memory
 from railride.studies import reference
+from railride.studies.reference import active_model
 from railride_model.parameters import VehicleParameters
 from railride_model.track import NORMALISATIONS
 
@@ -49,6 +53,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zeta-primary", type=float, nargs="+", metavar="Z",
                         help="primary damping ratios of eq. (48) (default Table 4: 0.220) [-]")
     add_carbody_arguments(parser, several=True)
+    parser.add_argument("--skyhook-gain-ns-m", type=float, nargs="+", metavar="C",
+                        help="skyhook control of the secondary suspension (railride build-fmu "
+                             "--model skyhook): per bogie the force -C v on the carbody's "
+                             "absolute velocity above the pivot; several gains give several "
+                             "vehicles; 0 is the passive vehicle (default: passive) [N.s/m]")
+    parser.add_argument("--actuator-time-constant-s", type=float, default=0.0, metavar="TAU",
+                        help="the actuators' first-order lag (default 0, ideal) [s]")
+    parser.add_argument("--coupling-step-s", type=float, default=0.002, metavar="H",
+                        help="communication step of the co-simulation that runs the controller "
+                             "(railride cosim --step-s): its one-step delay and hold; 0 for "
+                             "continuous control (default 0.002) [s]")
     parser.add_argument("--point", nargs="+", metavar="centre|front|rear|x=METRES",
                         help="carbody points; x from the front end (default: the three points)")
     parser.add_argument("--method", choices=METHODS, default="energy",
@@ -111,6 +126,12 @@ def run(args: argparse.Namespace) -> int:
              for case in reference.damping_cases(
                  args.zeta_secondary, args.zeta_primary,
                  with_carbody(VehicleParameters(), {**carbody, "bending_frequency_hz": f_v}))]
+    gains = _skyhook_gains(args)
+    if gains is not None:
+        cases = [(f_v, replace(case, model=active_model(case.model.params, gain,
+                                                        args.actuator_time_constant_s,
+                                                        args.coupling_step_s)))
+                 for f_v, case in cases for gain in gains]
     base = cases[0][1].model.params
     points = [parse_point(p) for p in (args.point or reference.POINT_NAMES)]
     for p in points:
@@ -138,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
                 "speed_kmh": float(speed), "point": reference.point_label(point),
                 "zeta_secondary": round(case.zeta_secondary, 6), "zeta_primary": round(case.zeta_primary, 6),
                 "bending_frequency_hz": case.model.params.carbody_bending_frequency,
+                **({} if gains is None else {"skyhook_gain_ns_m": case.model.skyhook.gain}),
                 "index": index, "method": args.method, "wz": float(values[c, s, p]),
                 "rating": rating(float(values[c, s, p]), index),
                 "rms_m_s2": float(rms[c, s, p]),
@@ -150,15 +172,38 @@ def run(args: argparse.Namespace) -> int:
                           "results": results}, indent=2))
         return 0
     print(f"frequency-domain reference: {a.label} ({args.normalisation}), "
-          f"method {args.method}; {_carbody_text(base, args.bending_frequency_hz is not None)}")
-    header = f"{'speed [km/h]':>12s} {'point':>8s} {'zeta_s':>7s} {'zeta_p':>7s} {'f_v [Hz]':>8s} " \
-             f"{'index':>8s} {'Wz':>6s}  {'rating':40s} {'RMS [m/s2]':>10s}"
+          f"method {args.method}; {_carbody_text(base, args.bending_frequency_hz is not None)}"
+          + ("" if gains is None else
+             f"; skyhook, actuator lag {args.actuator_time_constant_s:g} s, coupling step "
+             f"{args.coupling_step_s:g} s"))
+    sky = "" if gains is None else f" {'C [N.s/m]':>10s}"
+    header = f"{'speed [km/h]':>12s} {'point':>8s} {'zeta_s':>7s} {'zeta_p':>7s} {'f_v [Hz]':>8s}" \
+             f"{sky} {'index':>8s} {'Wz':>6s}  {'rating':40s} {'RMS [m/s2]':>10s}"
     print(header)
     for r in results:
         f_v = f"{r['bending_frequency_hz']:8g}" if r["bending_frequency_hz"] else f"{'rigid':>8s}"
+        c = "" if gains is None else f" {r['skyhook_gain_ns_m']:10g}"
         print(f"{r['speed_kmh']:12g} {r['point']:>8s} {r['zeta_secondary']:7.3f} {r['zeta_primary']:7.3f} "
-              f"{f_v} {r['index']:>8s} {r['wz']:6.3f}  {r['rating']:40s} {r['rms_m_s2']:10.4f}")
+              f"{f_v}{c} {r['index']:>8s} {r['wz']:6.3f}  {r['rating']:40s} {r['rms_m_s2']:10.4f}")
     return 0
+
+
+def _skyhook_gains(args: argparse.Namespace):
+    """The skyhook gains asked for [N.s/m], or None for the passive vehicle; the actuator and
+    coupling options checked."""
+    for flag, value in (("--actuator-time-constant-s", args.actuator_time_constant_s),
+                        ("--coupling-step-s", args.coupling_step_s)):
+        if not (math.isfinite(value) and value >= 0):
+            raise UserError(f"{flag} must be non-negative and finite [s]; got {value:g}")
+    if args.skyhook_gain_ns_m is None:
+        if args.actuator_time_constant_s:
+            raise UserError("--actuator-time-constant-s needs --skyhook-gain-ns-m")
+        return None
+    for gain in args.skyhook_gain_ns_m:
+        if not (math.isfinite(gain) and gain >= 0):
+            raise UserError(f"--skyhook-gain-ns-m must be non-negative and finite [N.s/m]; "
+                            f"got {gain:g}")
+    return args.skyhook_gain_ns_m
 
 
 def _carbody_text(params: VehicleParameters, flexible: bool) -> str:

@@ -19,6 +19,7 @@ OUTPUTS = (
     ("carbody.acc_centre", "m/s2"), ("carbody.acc_front", "m/s2"),
     ("carbody.acc_rear", "m/s2"), ("carbody.acc_point", "m/s2"),
     ("carbody.bounce", "m"), ("carbody.pitch", "rad"), ("carbody.bending", "m"),
+    ("carbody.vel_front", "m/s"), ("carbody.vel_rear", "m/s"),
     ("bogie_front.bounce", "m"), ("bogie_front.pitch", "rad"),
     ("bogie_rear.bounce", "m"), ("bogie_rear.pitch", "rad"),
     ("secondary.deflection_front", "m"), ("secondary.deflection_rear", "m"),
@@ -107,7 +108,7 @@ class {class_name}(Fmi2Slave):
 
 
 def expected_outputs(n_steps: int, step_size_s: float):
-    """Samples of the scripted stub at t = k*h, k = 0 .. n_steps: (n_steps + 1, 21).
+    """Samples of the scripted stub at t = k*h, k = 0 .. n_steps: (n_steps + 1, 23).
 
     Evaluated with the FMU's own arithmetic (t = k*h + h after step k) and ``math.sin``
     (numpy's sin may differ in the last bit), so a lossless log reproduces it exactly.

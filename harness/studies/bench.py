@@ -462,7 +462,7 @@ def _accelerations(first: int, n: int, step_s: float) -> np.ndarray:
 
 
 def _write_cdr(path: Path, n: int, step_s: float) -> None:
-    """Our log: every output, six topics, ROS 2 CDR, written as ``railride simulate`` does."""
+    """Our log: every output, seven topics, ROS 2 CDR, written as ``railride simulate`` does."""
     from railride.log.writer import RideLogWriter, output_names
 
     piece = 20_000
@@ -515,7 +515,7 @@ def _write_protobuf(path: Path, n: int, step_s: float) -> None:
 def _wz_section(settings: Settings, folder: Path, say) -> tuple[list[Figure], str]:
     from railride.comfort.analysis import analyse
 
-    cases = (("cdr", "wz read rate, ROS 2 CDR (our log, 6 topics)", _write_cdr,
+    cases = (("cdr", "wz read rate, ROS 2 CDR (our log, 7 topics)", _write_cdr,
               settings.wz_duration_s),
              ("protobuf", "wz read rate, protobuf (1 topic)", _write_protobuf,
               settings.wz_foreign_duration_s),

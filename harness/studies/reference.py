@@ -21,6 +21,7 @@ from railride.comfort.ride_index import (BAND_HZ, expected_line_power, per_line_
 from railride.errors import UserError
 from railride_model.parameters import ParameterError, VehicleParameters
 from railride_model.simulation import SPEED_RANGE_KMH
+from railride_model.skyhook import SkyhookParameters
 from railride_model.track import temporal_psd
 from railride_model.vehicle import VehicleModel, axle_receptance, geometric_phases
 
@@ -349,6 +350,22 @@ def _weighted_band_psd(models, speeds, points, track_a, index, normalisation):
     band = (WZ_GRID_HZ >= BAND_HZ[0]) & (WZ_GRID_HZ <= BAND_HZ[1])
     f = WZ_GRID_HZ[band]
     return f, weighting(f, index) ** 2 * psd[..., band]
+
+
+def active_model(params: VehicleParameters, gain: float, time_constant: float = 0.0,
+                 step_s: float = 0.0) -> VehicleModel:
+    """The vehicle under skyhook control of its secondary suspension, for the frequency domain.
+
+    The actuator force per unit absolute velocity above each pivot is
+    :meth:`~railride_model.skyhook.SkyhookParameters.force_per_velocity` of gain C [N s/m] and
+    lag ``time_constant`` [s], with the one-step delay and hold of a Jacobi co-simulation of
+    step ``step_s`` [s] (0: continuous control). The model carries the controller's parameters
+    as ``skyhook``.
+    """
+    sky = SkyhookParameters(gain=gain, time_constant=time_constant)
+    model = VehicleModel(params, lambda f: sky.force_per_velocity(f, step_s))
+    model.skyhook = sky
+    return model
 
 
 @dataclass(frozen=True)
