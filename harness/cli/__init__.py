@@ -34,7 +34,9 @@ from railride_model.parameters import ParameterError
 COMMANDS = {
     "bench": "railride.cli.bench",
     "build-fmu": "railride.cli.build_fmu",
+    "build-ssp": "railride.cli.build_ssp",
     "convert": "railride.cli.convert",
+    "cosim": "railride.cli.cosim",
     "demo": "railride.cli.demo",
     "paper": "railride.cli.paper",
     "reference": "railride.cli.reference",

@@ -367,7 +367,7 @@ class FmuRunner:
         self.messages.clear()
         slave = self._prepare(values, n_steps * step_size_s, feed)
         steps = self._loop(slave, n_steps, float(step_size_s), sink, stop, progress, feed)
-        self._call(slave.terminate, steps * step_size_s, steps)
+        self.call(slave.terminate, steps * step_size_s, steps)
         return RunResult(steps=steps, requested_steps=n_steps, step_size_s=float(step_size_s),
                          interrupted=steps < n_steps, wall_s=time.monotonic() - started)
 
@@ -387,8 +387,9 @@ class FmuRunner:
         base, stride = values.ctypes.data, values.strides[0]
         return refs, len(names), values, lambda k: cast(base + k * stride, POINTER(c_double))
 
-    def _prepare(self, values: Mapping[str, ParameterValue], stop_time_s: float,
-                 feed=None) -> FMU2Slave:
+    def instance(self) -> FMU2Slave:
+        """The FMU's instance for a new run: instantiated on first use (logging on, the
+        runner's logger), reset before every later run; :class:`FmuError` if it fails."""
         if self._slave is None:
             md = self.model_description
             self._slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
@@ -400,10 +401,12 @@ class FmuRunner:
                 self._slave = None
                 raise FmuError("fmi2Instantiate", None, 0.0, 0, list(self.messages)) from None
         elif self._needs_reset:
-            self._call(self._slave.reset, 0.0, 0)
-        slave = self._slave
+            self.call(self._slave.reset, 0.0, 0)
         self._needs_reset = True
-        self._call(lambda: slave.setupExperiment(startTime=0.0, stopTime=stop_time_s), 0.0, 0)
+        return self._slave
+
+    def set_parameters(self, slave: FMU2Slave, values: Mapping[str, ParameterValue]) -> None:
+        """Set checked parameter values (:meth:`check_parameters`) on the instance, by type."""
         by_type: dict[str, tuple[list[int], list]] = {}
         for name, value in values.items():
             variable = self.parameters[name]
@@ -414,12 +417,18 @@ class FmuRunner:
                    "Enumeration": slave.setInteger, "Boolean": slave.setBoolean,
                    "String": lambda r, v: slave.setString(r, [s.encode() for s in v])}
         for kind, (refs, vals) in by_type.items():
-            self._call(lambda: setters[kind](refs, vals), 0.0, 0)
-        self._call(slave.enterInitializationMode, 0.0, 0)
+            self.call(lambda: setters[kind](refs, vals), 0.0, 0)
+
+    def _prepare(self, values: Mapping[str, ParameterValue], stop_time_s: float,
+                 feed=None) -> FMU2Slave:
+        slave = self.instance()
+        self.call(lambda: slave.setupExperiment(startTime=0.0, stopTime=stop_time_s), 0.0, 0)
+        self.set_parameters(slave, values)
+        self.call(slave.enterInitializationMode, 0.0, 0)
         if feed is not None:
             refs, n, _, row = feed
-            self._call(lambda: slave.fmi2SetReal(slave.component, refs, n, row(0)), 0.0, 0)
-        self._call(slave.exitInitializationMode, 0.0, 0)
+            self.call(lambda: slave.fmi2SetReal(slave.component, refs, n, row(0)), 0.0, 0)
+        self.call(slave.exitInitializationMode, 0.0, 0)
         return slave
 
     def _loop(self, slave: FMU2Slave, n_steps: int, h: float, sink: Sink,
@@ -463,8 +472,9 @@ class FmuRunner:
             progress(k)
         return k
 
-    def _call(self, function: Callable[[], object], time_s: float, steps: int):
-        """Call an fmpy method, turning a failed FMI status into :class:`FmuError`."""
+    def call(self, function: Callable[[], object], time_s: float, steps: int):
+        """Call an fmpy method, turning a failed FMI status into :class:`FmuError` (at
+        ``time_s`` [s], after ``steps`` steps); a fatal status discards the instance."""
         try:
             return function()
         except FMICallException as exc:
