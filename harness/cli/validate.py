@@ -22,8 +22,15 @@ warm-up, on the same track, and compares it with the logged run, which is steady
 difference is that start's transient: validate reports how long it stays above 1 % of the RMS
 and how much it would change Wz had it been part of the analysed run.
 
+Active cases (default skyhook gains 20000 and 80000 N.s/m at 160 and 250 km/h on the first
+track; --skyhook-gains none leaves them out): the vehicle FMU and the Skyhook FMU as an SSP system
+run by railride cosim's master for the same warm-up and duration, Wz by the energy method
+against the closed-loop reference (railride reference --skyhook-gain-ns-m) and its statistical
+uncertainty; the runs take seeds after the passive ones.
+
 Out: validation.csv (one row per run, point, index and method), validation.md (generated from
-the numbers), validation_wz.png, validation_deviation.png, validation_transient.png; with
+the numbers), validation_wz.png, validation_deviation.png, validation_transient.png,
+validation_active.csv and validation_active.png; with
 --keep-logs the MCAP logs go to OUT/logs, otherwise to a temporary folder.
 """
 
@@ -78,6 +85,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "track; none for no flexible runs (default 8,12) [Hz]")
     parser.add_argument("--bending-speeds", default="160,250", metavar="LIST|START:STOP:STEP",
                         help="speeds of the flexible carbody's runs (default 160,250) [km/h]")
+    parser.add_argument("--skyhook-gains", default="20000,80000", metavar="LIST|none",
+                        help="active cases: skyhook gains of the co-simulations of the vehicle "
+                             "and the Skyhook FMU (railride cosim's master), on the first track; "
+                             "none leaves them out (default 20000,80000) [N.s/m]")
+    parser.add_argument("--skyhook-speeds", default="160,250", metavar="LIST|START:STOP:STEP",
+                        help="speeds of the active cases (default 160,250) [km/h]")
+    parser.add_argument("--skyhook-fmu", type=Path, metavar="PATH",
+                        help="controller FMU of the active cases (default artifacts/Skyhook.fmu, "
+                             "built when missing or stale)")
     parser.add_argument("--duration-s", type=float, default=300.0,
                         help="analysed duration of each run, after the warm-up (default 300) [s]")
     parser.add_argument("--warm-up-s", type=float, default=10.0,
@@ -94,7 +110,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 #: the files validate writes into --out
-OUTPUTS = ("validation.csv", "validation.md", *PLOT_FILES)
+OUTPUTS = ("validation.csv", "validation.md", *PLOT_FILES, "validation_active.csv",
+           "validation_active.png")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -122,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         bending_speeds = reference.check_speeds(
             parse_range(args.bending_speeds, "--bending-speeds", "km/h"), "--bending-speeds")
     cases = cases_from(tracks, speeds, args.seed, bending, bending_speeds)
+    active_cases = _active_cases(args, tracks, args.seed + len(cases))
     if cases[-1].seed > MAX_SEED:
         raise UserError(f"--seed {args.seed} gives the last of {len(cases)} runs seed "
                         f"{cases[-1].seed}, above {MAX_SEED} (an FMI Integer); use a smaller "
@@ -154,12 +172,34 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="railride_validate_") as tmp:
         log_dir = make_dir(args.out / "logs", "--out") if args.keep_logs else Path(tmp)
         results = run_validation(cases, settings, args.fmu, log_dir, progress)
+        active_results = []
+        if active_cases:
+            from railride.studies.active import run_active
+
+            def active_progress(i, result):
+                e = result.deviation("quality")
+                print(f"[active {i + 1}/{len(active_cases)}] {result.case.label}, seed "
+                      f"{result.case.seed}: energy quality deviation "
+                      + ", ".join(f"{pt} {100 * d:+.2f} %" for pt, d in zip(POINTS, e))
+                      + f" ({result.wall_s:.1f} s, {1e3 * result.wall_s / result.steps:.2f} "
+                      f"ms per step)", file=sys.stderr)
+
+            active_results = run_active(active_cases, settings, args.fmu, args.skyhook_fmu,
+                                        log_dir, active_progress)
     frame = table(results)
     csv = write_csv(frame, args.out / "validation.csv")
     files = [csv] + write_plots(results, args.out)
+    section = ""
+    if active_results:
+        from railride.studies.active import active_plot, active_table, validation_section
+
+        active_frame = active_table(active_results)
+        files += [write_csv(active_frame, args.out / "validation_active.csv"),
+                  active_plot(active_results, args.out / "validation_active.png")]
+        section = "\n" + validation_section(active_results, active_frame)
     md = args.out / "validation.md"
     files.append(md)
-    write_text(md, summary_text(results, frame, files, command))
+    write_text(md, summary_text(results, frame, files, command) + section)
     energy = frame[frame["method"] == "energy"]
     print(f"energy method: {int((energy['deviation'].abs() <= ENERGY_ACCEPTANCE).sum())} of "
           f"{len(energy)} within {100 * ENERGY_ACCEPTANCE:g} %, largest "
@@ -167,3 +207,24 @@ def run(args: argparse.Namespace) -> int:
           f"({energy['deviation_in_sd_records'].abs().max():.2f} σ); wrote {len(files)} files to "
           f"{args.out}")
     return 0
+
+
+def _active_cases(args: argparse.Namespace, tracks, first_seed: int):
+    """The skyhook co-simulations: each gain at each speed, on the first track (ORE B176)."""
+    from railride.studies.active import ActiveCase
+
+    if args.skyhook_gains.strip().lower() == "none":
+        return []
+    if args.track_spectrum != "ore":
+        raise UserError(f"the active cases run on ORE B176 track; with --track-spectrum "
+                        f"{args.track_spectrum} give --skyhook-gains none")
+    gains = parse_range(args.skyhook_gains, "--skyhook-gains", "N.s/m")
+    if (gains < 0).any():
+        raise UserError(f"--skyhook-gains must be non-negative [N.s/m]; got {gains.min():g}")
+    speeds = reference.check_speeds(parse_range(args.skyhook_speeds, "--skyhook-speeds", "km/h"),
+                                    "--skyhook-speeds")
+    runs = [(float(v), float(g)) for v in speeds for g in gains]
+    if first_seed + len(runs) - 1 > MAX_SEED:
+        raise UserError(f"--seed {args.seed} gives the last active run a seed above {MAX_SEED}")
+    return [ActiveCase(v, g, first_seed + i, track_a=TRACK_QUALITY_A[tracks[0]])
+            for i, (v, g) in enumerate(runs)]
