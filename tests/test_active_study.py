@@ -90,3 +90,9 @@ def test_study_active_writes_its_files_from_the_numbers(built_fmu, skyhook_fmu, 
     text = (out / "summary.md").read_text()
     assert text.startswith("# Active secondary suspension: skyhook control")
     assert f"| 160 | passive | " in text
+
+
+def test_validate_runs_active_cases_on_ore_track_only(tmp_path, capsys):
+    assert main(["validate", "--out", str(tmp_path / "v"), "--track-spectrum", "fra",
+                 "--skyhook-gains", "20000"]) == 2
+    assert "--skyhook-gains: the active cases run on ORE B176 track" in capsys.readouterr().err

@@ -23,7 +23,7 @@ difference is that start's transient: validate reports how long it stays above 1
 and how much it would change Wz had it been part of the analysed run.
 
 Active cases (default skyhook gains 20000 and 80000 N.s/m at 160 and 250 km/h on the first
-track; --skyhook-gains none leaves them out): the vehicle FMU and the Skyhook FMU as an SSP system
+track, with ORE B176 track only; --skyhook-gains none leaves them out): the vehicle FMU and the Skyhook FMU as an SSP system
 run by railride cosim's master for the same warm-up and duration, Wz by the energy method
 against the closed-loop reference (railride reference --skyhook-gain-ns-m) and its statistical
 uncertainty; the runs take seeds after the passive ones.
@@ -85,10 +85,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "track; none for no flexible runs (default 8,12) [Hz]")
     parser.add_argument("--bending-speeds", default="160,250", metavar="LIST|START:STOP:STEP",
                         help="speeds of the flexible carbody's runs (default 160,250) [km/h]")
-    parser.add_argument("--skyhook-gains", default="20000,80000", metavar="LIST|none",
+    parser.add_argument("--skyhook-gains", default=None, metavar="LIST|none",
                         help="active cases: skyhook gains of the co-simulations of the vehicle "
-                             "and the Skyhook FMU (railride cosim's master), on the first track; "
-                             "none leaves them out (default 20000,80000) [N.s/m]")
+                             "and the Skyhook FMU (railride cosim's master), on the first track "
+                             "(ORE B176); none leaves them out (default 20000,80000 with ORE "
+                             "B176, none with another spectrum) [N.s/m]")
     parser.add_argument("--skyhook-speeds", default="160,250", metavar="LIST|START:STOP:STEP",
                         help="speeds of the active cases (default 160,250) [km/h]")
     parser.add_argument("--skyhook-fmu", type=Path, metavar="PATH",
@@ -139,11 +140,11 @@ def run(args: argparse.Namespace) -> int:
         bending_speeds = reference.check_speeds(
             parse_range(args.bending_speeds, "--bending-speeds", "km/h"), "--bending-speeds")
     cases = cases_from(tracks, speeds, args.seed, bending, bending_speeds)
-    active_cases = _active_cases(args, tracks, args.seed + len(cases))
     if cases[-1].seed > MAX_SEED:
         raise UserError(f"--seed {args.seed} gives the last of {len(cases)} runs seed "
                         f"{cases[-1].seed}, above {MAX_SEED} (an FMI Integer); use a smaller "
                         f"--seed")
+    active_cases = _active_cases(args, tracks, args.seed + len(cases))
     if args.fmu is not None:
         check_fmu(args.fmu)
     check_output_dir(args.out, "--out", inputs=[("FMU", args.fmu)], names=OUTPUTS)
@@ -213,18 +214,24 @@ def _active_cases(args: argparse.Namespace, tracks, first_seed: int):
     """The skyhook co-simulations: each gain at each speed, on the first track (ORE B176)."""
     from railride.studies.active import ActiveCase
 
-    if args.skyhook_gains.strip().lower() == "none":
+    if args.skyhook_gains is None:
+        text = "20000,80000" if args.track_spectrum == "ore" else "none"
+    else:
+        text = args.skyhook_gains
+    if text.strip().lower() == "none":
         return []
     if args.track_spectrum != "ore":
-        raise UserError(f"the active cases run on ORE B176 track; with --track-spectrum "
-                        f"{args.track_spectrum} give --skyhook-gains none")
-    gains = parse_range(args.skyhook_gains, "--skyhook-gains", "N.s/m")
+        raise UserError(f"--skyhook-gains: the active cases run on ORE B176 track; with "
+                        f"--track-spectrum {args.track_spectrum} leave them out")
+    gains = parse_range(text, "--skyhook-gains", "N.s/m")
     if (gains < 0).any():
         raise UserError(f"--skyhook-gains must be non-negative [N.s/m]; got {gains.min():g}")
     speeds = reference.check_speeds(parse_range(args.skyhook_speeds, "--skyhook-speeds", "km/h"),
                                     "--skyhook-speeds")
     runs = [(float(v), float(g)) for v in speeds for g in gains]
     if first_seed + len(runs) - 1 > MAX_SEED:
-        raise UserError(f"--seed {args.seed} gives the last active run a seed above {MAX_SEED}")
+        raise UserError(f"--seed {args.seed} gives the last of {len(runs)} active runs seed "
+                        f"{first_seed + len(runs) - 1}, above {MAX_SEED} (an FMI Integer); use a "
+                        f"smaller --seed")
     return [ActiveCase(v, g, first_seed + i, track_a=TRACK_QUALITY_A[tracks[0]])
             for i, (v, g) in enumerate(runs)]
