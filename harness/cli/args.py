@@ -126,6 +126,21 @@ def track_profile(args: argparse.Namespace):
     return profile
 
 
+def parse_settings(items: list[str], form: str = "NAME=VALUE") -> dict[str, str]:
+    """The values of repeated ``--set FORM`` flags by name; a malformed or repeated one is a
+    UserError that names it."""
+    settings: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        if not sep or not name or not value:
+            raise UserError(f"--set expects {form}; got {item!r}")
+        if name in settings:
+            raise UserError(f"--set {name} given twice")
+        settings[name] = value
+    return settings
+
+
 def parse_start_time(text: str) -> int:
     """``--start-time``: "now" or an ISO 8601 instant with its UTC offset, as ns since the Unix
     epoch."""

@@ -20,6 +20,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from railride.cli.args import parse_settings
 from railride.errors import UserError
 
 
@@ -40,19 +41,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no summary")
 
 
-def _parse_settings(items: list[str]) -> dict[str, str]:
-    settings: dict[str, str] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        name, value = name.strip(), value.strip()
-        if not sep or not name or not value:
-            raise UserError(f"--set expects COMPONENT.VARIABLE=VALUE; got {item!r}")
-        if name in settings:
-            raise UserError(f"--set {name} given twice")
-        settings[name] = value
-    return settings
-
-
 def run(args: argparse.Namespace) -> int:
     from railride.fmi.cosim import cosimulate
 
@@ -64,8 +52,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"railride cosim: FMU warning ({component}): {message.message}",
                   file=sys.stderr)
 
+    settings = parse_settings(args.settings, "COMPONENT.VARIABLE=VALUE")
     outcome = cosimulate(args.ssp, args.out, duration_s=args.duration_s, step_s=args.step_s,
-                         settings=_parse_settings(args.settings), on_log=print_warning,
+                         settings=settings, on_log=print_warning,
                          command=shlex.join(["railride", *sys.argv[1:]]))
     where = f"log finished at t = {outcome.end_time_s:g} s: {outcome.out}"
     if outcome.error is not None:

@@ -24,10 +24,10 @@ from railride.cli.args import (
     add_spectrum_arguments,
     add_track_arguments,
     carbody_values,
+    parse_settings,
     parse_start_time,
     track_profile,
 )
-from railride.errors import UserError
 from railride.files import file_argument
 from railride.fmi.runner import LogMessage
 from railride.fmi.simulate import SimulationConfig, simulate
@@ -67,19 +67,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
-def _parse_settings(items: list[str]) -> dict[str, str]:
-    settings: dict[str, str] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        name, value = name.strip(), value.strip()
-        if not sep or not name or not value:
-            raise UserError(f"--set expects NAME=VALUE; got {item!r}")
-        if name in settings:
-            raise UserError(f"--set {name} given twice")
-        settings[name] = value
-    return settings
-
-
 def run(args: argparse.Namespace) -> int:
     profile = track_profile(args)
     duration_s = args.duration_s
@@ -94,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed, track_spectrum=args.track_spectrum, track_class=args.track_class,
         zeta_secondary=args.zeta_secondary, zeta_primary=args.zeta_primary,
         **carbody_values(args),
-        settings=_parse_settings(args.settings),
+        settings=parse_settings(args.settings),
         start_time_ns=0 if args.start_time is None else parse_start_time(args.start_time))
     show_progress = not args.quiet and sys.stderr.isatty()
 
