@@ -480,9 +480,8 @@ static void forget_inputs(Instance *in) {
     if (in->known) memset(in->known, 0, in->layout.n_reals ? in->layout.n_reals : 1);
 }
 
-/* fabs and isfinite are compiler built-ins: the library needs no libm */
+/* fabs as the compiler's built-in (isfinite is one in math.h): the library needs no libm */
 #define fabs __builtin_fabs
-#define isfinite __builtin_isfinite
 
 /* The next step in the host, if the engine can take it: the bridge's checks of do_step (step
    mode, a positive finite step, the time where the last step ended), the engine's step size,
