@@ -86,7 +86,7 @@ def cannot_build() -> str | None:
     """Why roots cannot be built on this machine, or None."""
     if os.geteuid() != 0:
         return "not root: debootstrap, chroot and unshare need root (CAP_SYS_ADMIN)"
-    if shutil.which("debootstrap") is None:
+    if _tool("debootstrap") is None:
         return "debootstrap not installed: apt-get install debootstrap"
     try:
         socket.create_connection(("deb.debian.org", 80), timeout=10).close()
@@ -95,13 +95,24 @@ def cannot_build() -> str | None:
     return None
 
 
+#: where the system's tools are, also when PATH leaves the sbin folders out (chroot, mount)
+_SYSTEM_PATH = os.pathsep.join([os.environ.get("PATH", ""), "/usr/sbin", "/sbin", "/usr/bin",
+                                "/bin"])
+
+
+def _tool(name: str) -> str | None:
+    """The path of a system tool, or None."""
+    return shutil.which(name, path=_SYSTEM_PATH)
+
+
 def cannot_enter() -> str | None:
     """Why commands cannot run in a root or a mount namespace here, or None."""
     if os.geteuid() != 0:
         return "not root: unshare -m and chroot need CAP_SYS_ADMIN and CAP_SYS_CHROOT"
-    if shutil.which("unshare") is None:
-        return "unshare not installed (util-linux)"
-    probe = subprocess.run(["unshare", "-m", "--propagation", "private", "true"],
+    for name in ("unshare", "chroot", "mount"):
+        if _tool(name) is None:
+            return f"{name} not installed (util-linux, coreutils)"
+    probe = subprocess.run([_tool("unshare"), "-m", "--propagation", "private", "true"],
                            capture_output=True, text=True)
     if probe.returncode != 0:
         return f"unshare -m fails here: {probe.stderr.strip()}"
@@ -116,11 +127,12 @@ def namespace_command(argv: list[str], *, root: Path | None = None,
     if root is not None:
         r = shlex.quote(str(root))
         script += [f"mount --rbind /proc {r}/proc", f"mount --rbind /dev {r}/dev",
-                   f'exec chroot {r} /usr/bin/env -i "$@"']
+                   f'exec {shlex.quote(_tool("chroot") or "chroot")} {r} /usr/bin/env -i "$@"']
     else:                               # from /: a working folder a tmpfs hides stays open
         script += ["cd /", 'exec /usr/bin/env -i "$@"']
-    return ["unshare", "-m", "--propagation", "private", "sh", "-c", "\n".join(script), "sh",
-            *argv]
+    # the namespace's shell finds mount and chroot in the sbin folders whatever PATH says
+    return ["/usr/bin/env", f"PATH={_SYSTEM_PATH}", _tool("unshare") or "unshare", "-m",
+            "--propagation", "private", "sh", "-c", "\n".join(script), "sh", *argv]
 
 
 def run_in(root: Path, argv: list[str], *, env: dict[str, str] = {},
@@ -166,7 +178,7 @@ def _build(name: str, final: Path) -> None:
         shutil.rmtree(stale, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}.build-", dir=CACHE))
     try:
-        command = ["debootstrap", "--variant=minbase"]
+        command = [_tool("debootstrap"), "--variant=minbase"]
         if spec.include:
             command.append("--include=" + ",".join(spec.include))
         log = CACHE / f".{name}.log"
