@@ -240,6 +240,8 @@ def build_with_bridge(script: Path, out: Path, *, tag: str,
     """
     from pythonfmu.builder import FmuBuilder, get_model_class
 
+    from railride.interrupts import keep_signals, raise_deferred
+
     if runtime not in RUNTIMES:
         raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}; got {runtime!r}")
     script, out = Path(script), Path(out)
@@ -247,8 +249,12 @@ def build_with_bridge(script: Path, out: Path, *, tag: str,
     with tempfile.TemporaryDirectory(prefix="railride_fmu_") as tmp:
         tmp = Path(tmp)
         try:
-            built = FmuBuilder.build_FMU(script, dest=tmp / "pythonfmu",
-                                         project_files=list(project_files), **options)
+            # an interrupt is kept until pythonfmu's builder is done, so that the temporary
+            # folder of its own is always removed (an interrupted build-fmu left it behind)
+            with keep_signals():
+                built = FmuBuilder.build_FMU(script, dest=tmp / "pythonfmu",
+                                             project_files=list(project_files), **options)
+            raise_deferred()
             slave_class = get_model_class(script).__name__
         finally:
             # the builder leaves the script's folder on sys.path
