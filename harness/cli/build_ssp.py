@@ -21,14 +21,14 @@ from pathlib import Path
 from railride.cli.args import (add_carbody_arguments, add_spectrum_arguments,
                                add_track_arguments, carbody_values)
 from railride.errors import UserError
-from railride.files import check_output_file
+from railride.files import check_output_file, file_argument
 
 #: the default experiment written into the SSD
 DEFAULT_DURATION_S, DEFAULT_STEP_S = 300.0, 0.002
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, required=True, metavar="SYSTEM.ssp",
+    parser.add_argument("--out", type=file_argument, required=True, metavar="SYSTEM.ssp",
                         help="the SSP archive to write, ending in .ssp")
     parser.add_argument("--fmu", type=Path, metavar="PATH",
                         help="vehicle FMU (default artifacts/RailVehicle.fmu, built when missing "

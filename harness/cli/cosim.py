@@ -22,11 +22,12 @@ from pathlib import Path
 
 from railride.cli.args import parse_settings
 from railride.errors import UserError
+from railride.files import file_argument
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("ssp", type=Path, metavar="SYSTEM.ssp", help="the SSP archive to run")
-    parser.add_argument("--out", type=Path, required=True, metavar="LOG.mcap",
+    parser.add_argument("--out", type=file_argument, required=True, metavar="LOG.mcap",
                         help="MCAP log to write")
     parser.add_argument("--duration-s", type=float, metavar="T",
                         help="simulated duration (default: the SSP's default experiment, else "
