@@ -226,8 +226,13 @@ def test_annotate_writes_wz_running_rms_and_cc_next_to_the_accelerations(tmp_pat
     assert notes[f"{topic}/en12299_cc"] == notes[f"{topic}/iso2631_rms_wd"] == "10"
     assert notes[topic] is None  # the accelerations themselves stay at the sample rate
     wz = back[f"{topic}/wz_comfort"]
-    np.testing.assert_array_equal(wz.log_time_ns, [20_000_000_000, 40_000_000_000,
-                                                   60_000_000_000])
+    # each window [start, end) of the report at its midpoint, to the nanosecond
+    np.testing.assert_array_equal(wz.log_time_ns, [round((w["start_s"] + w["end_s"]) / 2 * 1e9)
+                                                   for w in sig["az"]["windows"]])
+    assert wz.log_time_ns.tolist() == [10_000_000_000, 30_000_000_000, 50_000_000_000]
+    with open(out_log, "rb") as stream:
+        meta = {c.topic: c.metadata for c in make_reader(stream).get_summary().channels.values()}
+    assert meta[f"{topic}/wz_comfort"]["window_s"] == "20"
     np.testing.assert_allclose(wz.fields["az"], [w["wz"]["comfort"]
                                                  for w in sig["az"]["windows"]], rtol=1e-12)
     record = back.metadata["railride.ride_indices"]
@@ -241,7 +246,7 @@ def test_annotate_writes_wz_running_rms_and_cc_next_to_the_accelerations(tmp_pat
 @pytest.mark.parametrize("window", [None, "10"])
 def test_annotation_keeps_the_true_times_across_a_gap(tmp_path, capsys, window):
     """A log with a pause: every annotated value is logged at the log time of the sample it
-    describes, on both sides of the gap; Wz at the true end of each window or record, the
+    describes, on both sides of the gap; Wz at the midpoint of each window or record, the
     records cut from the first sample after the gap as the analysis cuts them."""
     dt = 5_000_000  # 200 Hz [ns]
     t0, n1, n2, pause = 1_000_000_000, 11_500, 8_300, 7_303_000_000
@@ -264,12 +269,14 @@ def test_annotation_keeps_the_true_times_across_a_gap(tmp_path, capsys, window):
     kept = np.concatenate((times[:n1][::20], times[n1:][::20]))
     for topic in ("/floor/z/iso2631_rms_wb", "/floor/z/iso2631_rms_wk", "/floor/z/en12299_cc"):
         np.testing.assert_array_equal(back[topic].log_time_ns, kept)
-    # 5 s records: 11 before the gap (its last 500 samples make none), 8 after it
+    # 5 s records [start, end): 11 before the gap (its last 500 samples make none), 8 after it
     second = int(times[n1])
-    ends = [t0 + r * 1000 * dt for r in range(1, 12)] + [second + r * 1000 * dt
-                                                         for r in range(1, 9)]
-    expected = ends if window is None else ends[1::2]  # windows of two records; the sixth
-    np.testing.assert_array_equal(back["/floor/z/wz_comfort"].log_time_ns, expected)  # spans it
+    spans = ([(t0 + r * 1000 * dt, t0 + (r + 1) * 1000 * dt) for r in range(11)]
+             + [(second + r * 1000 * dt, second + (r + 1) * 1000 * dt) for r in range(8)])
+    if window is not None:  # windows of two records; the sixth spans the gap
+        spans = [(a[0], b[1]) for a, b in zip(spans[::2], spans[1::2])]
+    expected = [(a + b) // 2 for a, b in spans]  # the midpoint of the time span each covers
+    np.testing.assert_array_equal(back["/floor/z/wz_comfort"].log_time_ns, expected)
 
 
 def test_bad_axes_and_table_flags_on_a_log(tmp_path, capsys):

@@ -39,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="COMPONENT.VARIABLE=VALUE",
                         help="set a parameter of a component (repeatable), e.g. --set "
                              "controller.skyhook.gain=20000")
+    parser.add_argument("--no-comfort", dest="comfort", action="store_false",
+                        help="leave the comfort channels (Wz, ISO 2631 running RMS, EN 12299 Cc "
+                             "of the vehicle's /carbody/acceleration) out of the log")
     parser.add_argument("--quiet", action="store_true", help="no summary")
 
 
@@ -55,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = parse_settings(args.settings, "COMPONENT.VARIABLE=VALUE")
     outcome = cosimulate(args.ssp, args.out, duration_s=args.duration_s, step_s=args.step_s,
-                         settings=settings, on_log=print_warning,
+                         settings=settings, on_log=print_warning, comfort=args.comfort,
                          command=shlex.join(["railride", *sys.argv[1:]]))
     where = f"log finished at t = {outcome.end_time_s:g} s: {outcome.out}"
     if outcome.error is not None:

@@ -64,6 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="log time of the first sample, a wall-clock instant with its UTC "
                              "offset (e.g. 2024-05-03T10:00:00Z) or now, so that Foxglove shows "
                              "the run at that date (default: log time = simulation time, from 0)")
+    parser.add_argument("--no-comfort", dest="comfort", action="store_false",
+                        help="leave the comfort channels (Wz, ISO 2631 running RMS, EN 12299 Cc "
+                             "of /carbody/acceleration, computed as the run goes) out of the log")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
@@ -82,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
         zeta_secondary=args.zeta_secondary, zeta_primary=args.zeta_primary,
         **carbody_values(args),
         settings=parse_settings(args.settings),
-        start_time_ns=0 if args.start_time is None else parse_start_time(args.start_time))
+        start_time_ns=0 if args.start_time is None else parse_start_time(args.start_time),
+        comfort=args.comfort)
     show_progress = not args.quiet and sys.stderr.isatty()
 
     def print_warning(message: LogMessage) -> None:

@@ -37,9 +37,11 @@ floor accelerations of one point along the vehicle's axes: Wd on x and y, Wb on 
 comfort Cc per axis and EN 12299's full mean comfort N_MV (standard method) with the words of
 its scale.
 
---annotate OUT.mcap writes the indices back as topics next to the evaluated accelerations (Wz
-per window or record, ISO 2631-1 running RMS and EN 12299 Cc(t) at 10 Hz), for Foxglove, at the
-log times of the samples they describe.
+--annotate OUT.mcap writes a copy of the log (its topics, metadata and attachments) with the
+indices as topics next to the evaluated accelerations (Wz per window or record, at the midpoint
+of the window; ISO 2631-1 running RMS and EN 12299 Cc(t) at 10 Hz), for Foxglove, at the log
+times of the samples they describe; comfort topics the log already has (a simulate log's) are
+replaced by the ones computed now. A table gets its evaluated columns as the topic instead.
 
 Rating words of Wz: a value takes the words of the first scale value it does not exceed (Tables 2
 and 3): quality Wz 2.0 is "good", 2.01 to 3.0 "satisfactory"; beyond the last value, the last
@@ -92,7 +94,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--time-column", metavar="NAME",
                         help="a table's time column (default: time, t, time_s, timestamp, ...)")
     parser.add_argument("--annotate", type=file_argument, metavar="OUT.mcap",
-                        help="also write the indices as topics next to the accelerations")
+                        help="write a copy of the log with the indices as topics next to the "
+                             "accelerations (replacing comfort topics it has)")
     parser.add_argument("--method", choices=ride_index.METHODS, default="energy",
                         help="Wz method (default energy)")
     parser.add_argument("--record-s", type=float, default=5.0,
@@ -144,26 +147,29 @@ def run(args: argparse.Namespace) -> int:
         check_input_file(args.log, "LOG")
         check_output_file(args.annotate, "--annotate", kind="mcap", inputs=[("LOG", args.log)])
         from railride.comfort.annotate import Annotator
-        annotator = Annotator(args.annotate, args.log, shlex.join(["railride", *sys.argv[1:]]))
+        annotator = Annotator.to_file(args.annotate, args.log,
+                                      shlex.join(["railride", *sys.argv[1:]]))
     else:
         annotator = None
     options = dict(sample_rate_hz=args.sample_rate_hz, unit=args.unit,
                    time_column=args.time_column)
     try:
         with annotator or nullcontext():
-            if args.axes is not None:
-                axes = parse_axes(args.axes, table)
+            axes = None if args.axes is None else parse_axes(args.axes, table)
+            topic = args.topic or DEFAULT_TOPIC
+            if annotator is not None and not table:
+                annotator.copy_input(sorted({t for t, _ in axes.values()}) if axes else [topic])
+            if axes is not None:
                 prefix = f"{Path(args.log).name}:" if table else None
                 analysis = analyse_axes(
                     args.log, axes, args.method, args.record_s, args.window_s, progress,
                     listener_for=None if annotator is None else (
-                        lambda topic: annotator.listener(prefix or f"{topic}.", topic)),
+                        lambda topic: annotator.listener(prefix or f"{topic}.", topic, table)),
                     **options)
             else:
-                topic = args.topic or DEFAULT_TOPIC
                 listener = None if annotator is None else annotator.listener(
                     f"{Path(args.log).name}:" if table else f"{topic}.",
-                    None if table else topic)
+                    None if table else topic, table)
                 analysis = analyse(args.log, topic, args.fields, args.direction, args.method,
                                    args.record_s, args.window_s, progress, listener=listener,
                                    **options)

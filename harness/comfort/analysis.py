@@ -11,6 +11,7 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
@@ -142,13 +143,218 @@ class _Group:
         self.comfort.feed(samples)
 
 
+def check_options(direction: str, method: str, record_s: float, window_s: float | None) -> None:
+    """Refuse a direction, method, record or window length no analysis can use (UserError)."""
+    if direction not in ride_index.DIRECTIONS:
+        raise UserError(f"direction must be vertical or horizontal; got {direction!r}")
+    if method not in ride_index.METHODS:
+        raise UserError(f"method must be one of {', '.join(ride_index.METHODS)}; got {method!r}")
+    if not (math.isfinite(record_s) and record_s > 0):
+        raise UserError(f"--record-s must be positive and finite [s]; got {record_s:g}")
+    if window_s is not None and not (math.isfinite(window_s) and window_s > 0):
+        raise UserError(f"--window-s must be positive and finite [s]; got {window_s:g}")
+    if window_s is not None:
+        ratio = window_s / record_s
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise UserError(f"--window-s must be a whole number of records of {record_s:g} s "
+                            f"(--record-s) [s]; got {window_s:g}")
+
+
+class IndexStream:
+    """Every index of one topic's signals, accumulated block by block from log-time samples.
+
+    The one computation behind :func:`analyse` (which feeds it the blocks of a log or a table)
+    and behind the comfort channels a run writes as it goes
+    (:class:`railride.comfort.annotate.LiveComfort`, which feeds it the run's blocks): log
+    times in, uniform samples (:class:`~railride.log.reader.UniformSampler`, gaps kept) out to
+    the Wz, ISO 2631-1 and EN 12299 accumulators and to the ``listener``.  Memory is bounded by
+    the accumulators' buffers and a few numbers per record.
+
+    ``listener`` (optional) gets ``begin(fs_hz, t0_ns, names, directions, axes, record_len,
+    records_per_value)`` once the sample rate is known (``record_len`` samples per record;
+    ``records_per_value`` records per Wz value: the records of a window, or 1), ``feed(samples)``
+    with every block of uniform samples (fields, n) [m/s^2], ``gap(t0_ns)`` before the samples
+    that follow a gap (the log time of the first of them [ns]: samples after it continue from
+    there), ``wz(values)`` as soon as Wz values are complete ({"quality": (fields, m),
+    "comfort": ...} [-], for the next m windows, or records without a window: only complete
+    ones, an incomplete one never) and ``end()``.
+    """
+
+    def __init__(self, direction: str = "vertical", method: str = "energy",
+                 record_s: float = 5.0, window_s: float | None = None, *,
+                 axes: dict[str, str] | None = None, listener=None):
+        check_options(direction, method, record_s, window_s)
+        self.direction, self.method = direction, method
+        self.record_s, self.window_s = record_s, window_s
+        self.axes, self.listener = axes, listener
+        self.fields: list[str] | None = None
+        self.sampler = UniformSampler()
+        self.groups: list[_Group] = []
+        self._finite = _FiniteCheck()
+        self._values_sent = 0  # Wz values handed to the listener
+
+    def feed(self, fields: list[str], t_ns: np.ndarray, x: np.ndarray) -> None:
+        """The next block of the signals ``fields``: log times (n,) [ns], values (fields, n)
+        [m/s^2]."""
+        sampler, listener = self.sampler, self.listener
+        if self.fields is None:
+            self.fields = list(fields)
+        self._finite.feed(t_ns, x, sampler.report.t0_ns if sampler.sample_rate_hz
+                          else int(t_ns[0]))
+        if self._finite.found:
+            return  # refused at the end: only the count goes on
+        for after_gap, xu in sampler.feed_segments(t_ns, x):
+            if not self.groups:
+                self.groups = _make_groups(fields, self.direction, self.axes,
+                                           sampler.sample_rate_hz, self.record_s, self.window_s)
+                if listener is not None:
+                    rpw = 1 if self.window_s is None else int(round(self.window_s
+                                                                     / self.record_s))
+                    listener.begin(sampler.sample_rate_hz, sampler.report.t0_ns, fields,
+                                   [_direction_of(f, self.direction, self.axes) for f in fields],
+                                   [(self.axes or {}).get(f) for f in fields],
+                                   self.groups[0].records.record_len, rpw)
+            for g in self.groups:
+                if after_gap:
+                    g.records.reset()  # no record spans a gap
+                if xu.shape[1]:
+                    g.feed(xu if len(g.rows) == xu.shape[0] else xu[g.rows])
+            if listener is not None:
+                if after_gap:
+                    listener.gap(sampler.segment_t0_ns)
+                if xu.shape[1]:
+                    listener.feed(xu)
+                self._send_wz()
+
+    @property
+    def _per_record_method(self) -> str:
+        return "energy" if self.method in ride_index.MEAN_PSD_METHODS else self.method
+
+    def _send_wz(self) -> None:
+        """Hand the listener the Wz values completed since the last call."""
+        wz = self.groups[0].wz
+        if wz is None:
+            return
+        n = len(self.fields)
+        if self.window_s is None:
+            stop = wz.n_records
+        else:
+            stop = wz.n_records // wz.records_per_window
+        if stop <= self._values_sent:
+            return
+        first = self._values_sent
+        values = {k: np.empty((n, stop - first)) for k in ride_index.INDICES}
+        for g in self.groups:
+            if self.window_s is None:
+                part = g.wz.per_record(self._per_record_method)
+                for k in ride_index.INDICES:
+                    values[k][g.rows] = part[k][:, first:stop]
+            else:
+                for w in range(first, stop):
+                    _, _, v = g.wz.window(self.method, w)
+                    for k in ride_index.INDICES:
+                        values[k][g.rows, w - first] = v[k]
+        self._values_sent = stop
+        self.listener.wz(values)
+
+    def end(self) -> None:
+        """No more samples: the listener gets the samples the filters held back."""
+        if self.listener is not None and self.groups:
+            self.listener.end()
+
+    def analysis(self, prefix: str, name: str, messages: int, *, recovery: Recovery | None = None,
+                 field_units: Mapping[str, str] | None = None,
+                 metadata: Mapping | None = None) -> Analysis:
+        """The report of everything fed (ends the accumulators).
+
+        ``prefix`` names the signals (``prefix + field``), ``name`` the topic or file in the
+        messages, ``messages`` the samples read; ``recovery`` says how much of a damaged log was
+        read, ``field_units`` the unit of each field by its channel metadata.
+        """
+        method, record_s, window_s = self.method, self.record_s, self.window_s
+        groups, sampler = self.groups, self.sampler
+        warnings: list[str] = []
+        self._finite.check([f"{prefix}{f}" for f in self.fields or []])
+        if not groups:
+            raise UserError(f"{name} has only {messages} samples; a sample rate needs at least 3")
+        fields = self.fields
+        fs = sampler.sample_rate_hz
+        # the time the samples span, as the log gives it: a 300 s run logs 150001 samples at
+        # 500 Hz (t = 0 to 300 s), and each gap starts a segment of its own
+        duration_s = (sampler.report.n_out - 1 - sampler.report.gaps) / fs
+        if recovery is not None and not recovery.complete:
+            warnings.append(recovery.summary(name, duration_s))
+        for field_name, field_unit in (field_units or {}).items():
+            if field_unit and field_unit.replace(" ", "") not in ACCELERATION_UNITS:
+                warnings.append(f"{prefix}{field_name} is in {field_unit} by its channel "
+                                f"metadata, not an acceleration in m/s²: the indices take its "
+                                f"values as m/s²")
+        for warning in (sampler.report.warning(name), sampler.report.gap_warning(name)):
+            if warning:
+                warnings.append(warning)
+        first = groups[0].wz
+        if first is None:
+            raise UserError(f"{name} holds {duration_s:.3f} s of samples"
+                            + (" between gaps" if sampler.report.gaps else "")
+                            + f"; the {method} method needs at least one record of "
+                              f"{record_s:g} s (--record-s) [s]")
+        if duration_s < standards.EN12299_PERIOD_S:
+            warnings.append(f"{name} holds {duration_s:.1f} s; EN 12299 evaluates N_MV over "
+                            f"{standards.EN12299_PERIOD_S:.0f} s, so N_MV here uses the "
+                            f"{int(duration_s // standards.EN12299_RMS_S)} 5 s values available")
+        if window_s is not None and not first.windows(method):
+            warnings.append(f"no complete window of {window_s:g} s in {duration_s:.3f} s")
+        n = len(fields)
+        per_signal: list[dict] = [{} for _ in range(n)]
+        psd = np.zeros((n, first.f_lines.size))
+        per_record = {index: np.zeros((n, first.n_records)) for index in ride_index.INDICES}
+        windows = [(a, b, {index: np.zeros(n) for index in ride_index.INDICES})
+                   for a, b, _ in first.windows(method)]
+        five = [None] * n
+        for g in groups:
+            run_wz = g.wz.wz(method)
+            g_windows = g.wz.windows(method)
+            comfort = g.comfort.result()
+            rms5 = g.comfort.five_second_rms()
+            g_per_record = g.wz.per_record(self._per_record_method)
+            for j, i in enumerate(g.rows):
+                wz = {index: float(run_wz[index][j]) for index in ride_index.INDICES}
+                psd[i] = g.wz.psd_mean[j]
+                five[i] = rms5[j]
+                for index in ride_index.INDICES:
+                    per_record[index][i] = g_per_record[index][j]
+                    for (_, _, values), (_, _, v) in zip(windows, g_windows):
+                        values[index][i] = v[index][j]
+                per_signal[i] = {
+                    "signal": f"{prefix}{fields[i]}",
+                    "direction": g.direction,
+                    "method": method,
+                    "duration_s": duration_s,
+                    "sample_rate_hz": fs,
+                    "record_s": g.wz.record_s,
+                    "wz": wz,
+                    "rating": {index: ride_index.rating(wz[index], index)
+                               for index in ride_index.INDICES},
+                    "windows": [{"start_s": a, "end_s": b,
+                                 "wz": {index: float(v[index][j]) for index in ride_index.INDICES},
+                                 "rating": {index: ride_index.rating(float(v[index][j]), index)
+                                            for index in ride_index.INDICES}}
+                                for a, b, v in g_windows],
+                    **comfort[j],
+                }
+        directions = {g.direction for g in groups}
+        return Analysis(per_signal, warnings, first.f_lines, psd, windows, per_record,
+                        first.record_s, directions.pop() if len(directions) == 1 else "mixed",
+                        method, five, metadata=dict(metadata or {}))
+
+
 def analyse(path, topic: str = DEFAULT_TOPIC, fields: list[str] | None = None,
             direction: str = "vertical", method: str = "energy", record_s: float = 5.0,
             window_s: float | None = None, progress=None, *,
             axes: dict[str, str] | None = None, sample_rate_hz: float | None = None,
             unit: str | None = None, time_column: str | None = None,
             listener=None) -> Analysis:
-    """Read accelerations and compute every index, streaming block by block.
+    """Read accelerations and compute every index, streaming block by block (:class:`IndexStream`).
 
     Parameters
     ----------
@@ -174,25 +380,10 @@ def analyse(path, topic: str = DEFAULT_TOPIC, fields: list[str] | None = None,
         For tables: sample rate when there is no time column [Hz], unit of the columns that
         state none, name of the time column.
     listener : object, optional
-        Gets ``begin(fs_hz, t0_ns, names, directions, axes)`` once the sample rate is known,
-        ``feed(samples)`` with every block of uniform samples (fields, n) [m/s^2],
-        ``gap(t0_ns)`` before the samples that follow a gap (the log time of the first of
-        them [ns]: samples after it continue from there) and ``end()`` (used by
-        ``--annotate``).
+        Gets the uniform samples and the Wz values as they are computed (used by
+        ``--annotate``); see :class:`IndexStream`.
     """
-    if direction not in ride_index.DIRECTIONS:
-        raise UserError(f"direction must be vertical or horizontal; got {direction!r}")
-    if method not in ride_index.METHODS:
-        raise UserError(f"method must be one of {', '.join(ride_index.METHODS)}; got {method!r}")
-    if not (math.isfinite(record_s) and record_s > 0):
-        raise UserError(f"--record-s must be positive and finite [s]; got {record_s:g}")
-    if window_s is not None and not (math.isfinite(window_s) and window_s > 0):
-        raise UserError(f"--window-s must be positive and finite [s]; got {window_s:g}")
-    if window_s is not None:
-        ratio = window_s / record_s
-        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
-            raise UserError(f"--window-s must be a whole number of records of {record_s:g} s "
-                            f"(--record-s) [s]; got {window_s:g}")
+    stream = IndexStream(direction, method, record_s, window_s, axes=axes, listener=listener)
     reader, prefix, warnings = open_signals(path, topic, fields, sample_rate_hz=sample_rate_hz,
                                             unit=unit, time_column=time_column)
     name = prefix[:-1]  # the topic, or the table's file name
@@ -201,107 +392,16 @@ def analyse(path, topic: str = DEFAULT_TOPIC, fields: list[str] | None = None,
         # the summary says how long the log is: a record longer than that cannot be filled
         raise UserError(f"{name} holds {span[0]:.3f} s of samples; the {method} method needs at "
                         f"least one record of {record_s:g} s (--record-s) [s]")
-    sampler = UniformSampler()
-    finite = _FiniteCheck()
-    groups: list[_Group] = []
     for t_ns, x in reader.blocks():
-        finite.feed(t_ns, x, sampler.report.t0_ns if sampler.sample_rate_hz else int(t_ns[0]))
-        if finite.found:
-            continue  # refused at the end: only the count goes on
-        for after_gap, xu in sampler.feed_segments(t_ns, x):
-            if not groups:
-                groups = _make_groups(reader.fields, direction, axes, sampler.sample_rate_hz,
-                                      record_s, window_s)
-                if listener is not None:
-                    listener.begin(sampler.sample_rate_hz, sampler.report.t0_ns, reader.fields,
-                                   [_direction_of(f, direction, axes) for f in reader.fields],
-                                   [(axes or {}).get(f) for f in reader.fields])
-            for g in groups:
-                if after_gap:
-                    g.records.reset()  # no record spans a gap
-                if xu.shape[1]:
-                    g.feed(xu if len(g.rows) == xu.shape[0] else xu[g.rows])
-            if listener is not None:
-                if after_gap:
-                    listener.gap(sampler.segment_t0_ns)
-                if xu.shape[1]:
-                    listener.feed(xu)
+        stream.feed(reader.fields, t_ns, x)
         if progress is not None:
             progress(reader.recovery.bytes_read)
-    if listener is not None and groups:
-        listener.end()
-    finite.check([f"{prefix}{f}" for f in reader.fields])
-    if not groups:
-        raise UserError(f"{name} has only {reader.recovery.messages} samples; a sample rate "
-                        f"needs at least 3")
-    fs = sampler.sample_rate_hz
-    # the time the samples span, as the log gives it: a 300 s run logs 150001 samples at
-    # 500 Hz (t = 0 to 300 s), and each gap starts a segment of its own
-    duration_s = (sampler.report.n_out - 1 - sampler.report.gaps) / fs
-    if not reader.recovery.complete:
-        warnings.append(reader.recovery.summary(name, duration_s))
-    for field_name, field_unit in getattr(reader, "field_units", {}).items():
-        if field_unit and field_unit.replace(" ", "") not in ACCELERATION_UNITS:
-            warnings.append(f"{prefix}{field_name} is in {field_unit} by its channel metadata, "
-                            f"not an acceleration in m/s²: the indices take its values as m/s²")
-    for warning in (sampler.report.warning(name), sampler.report.gap_warning(name)):
-        if warning:
-            warnings.append(warning)
-    first = groups[0].wz
-    if first is None:
-        raise UserError(f"{name} holds {duration_s:.3f} s of samples"
-                        + (" between gaps" if sampler.report.gaps else "")
-                        + f"; the {method} method needs at least one record of {record_s:g} s "
-                          f"(--record-s) [s]")
-    if duration_s < standards.EN12299_PERIOD_S:
-        warnings.append(f"{name} holds {duration_s:.1f} s; EN 12299 evaluates N_MV over "
-                        f"{standards.EN12299_PERIOD_S:.0f} s, so N_MV here uses the "
-                        f"{int(duration_s // standards.EN12299_RMS_S)} 5 s values available")
-    if window_s is not None and not first.windows(method):
-        warnings.append(f"no complete window of {window_s:g} s in {duration_s:.3f} s")
-    n = len(reader.fields)
-    per_signal: list[dict] = [{} for _ in range(n)]
-    psd = np.zeros((n, first.f_lines.size))
-    per_record_method = "energy" if method in ride_index.MEAN_PSD_METHODS else method
-    per_record = {index: np.zeros((n, first.n_records)) for index in ride_index.INDICES}
-    windows = [(a, b, {index: np.zeros(n) for index in ride_index.INDICES})
-               for a, b, _ in first.windows(method)]
-    five = [None] * n
-    for g in groups:
-        run_wz = g.wz.wz(method)
-        g_windows = g.wz.windows(method)
-        comfort = g.comfort.result()
-        rms5 = g.comfort.five_second_rms()
-        g_per_record = g.wz.per_record(per_record_method)
-        for j, i in enumerate(g.rows):
-            wz = {index: float(run_wz[index][j]) for index in ride_index.INDICES}
-            psd[i] = g.wz.psd_mean[j]
-            five[i] = rms5[j]
-            for index in ride_index.INDICES:
-                per_record[index][i] = g_per_record[index][j]
-                for (_, _, values), (_, _, v) in zip(windows, g_windows):
-                    values[index][i] = v[index][j]
-            per_signal[i] = {
-                "signal": f"{prefix}{reader.fields[i]}",
-                "direction": g.direction,
-                "method": method,
-                "duration_s": duration_s,
-                "sample_rate_hz": fs,
-                "record_s": g.wz.record_s,
-                "wz": wz,
-                "rating": {index: ride_index.rating(wz[index], index)
-                           for index in ride_index.INDICES},
-                "windows": [{"start_s": a, "end_s": b,
-                             "wz": {index: float(v[index][j]) for index in ride_index.INDICES},
-                             "rating": {index: ride_index.rating(float(v[index][j]), index)
-                                        for index in ride_index.INDICES}}
-                            for a, b, v in g_windows],
-                **comfort[j],
-            }
-    directions = {g.direction for g in groups}
-    return Analysis(per_signal, warnings, first.f_lines, psd, windows, per_record,
-                    first.record_s, directions.pop() if len(directions) == 1 else "mixed",
-                    method, five, metadata=dict(getattr(reader, "metadata", {})))
+    stream.end()
+    analysis = stream.analysis(prefix, name, reader.recovery.messages, recovery=reader.recovery,
+                               field_units=getattr(reader, "field_units", {}),
+                               metadata=getattr(reader, "metadata", {}))
+    analysis.warnings[:0] = warnings
+    return analysis
 
 
 def _direction_of(field_name: str, direction: str, axes: dict[str, str] | None) -> str:

@@ -1,21 +1,40 @@
-"""Ride indices written back as MCAP topics, next to the accelerations they were computed from.
+"""Ride indices written as MCAP topics, next to the accelerations they were computed from.
 
-``railride wz LOG --annotate OUT.mcap`` writes, through the log writer of every railride log
-(:class:`railride.log.writer.RideLogWriter`, with its crash safety), for each evaluated topic T
-(a table's columns as /measured/acceleration, the topic ``railride convert`` gives them):
+The comfort channels, for each evaluated topic T (/carbody/acceleration in a run's log; a
+table's columns as /measured/acceleration, the topic ``railride convert`` gives them):
 
-* T itself: the evaluated accelerations as uniform samples [m/s2] (as the indices saw them);
 * ``T/iso2631_rms_wb``, ``T/iso2631_rms_wk`` (vertical signals), ``T/iso2631_rms_wd``
   (horizontal): the ISO 2631-1 running RMS (1 s linear integration) of the ISO 8041-weighted
   acceleration [m/s2], whose maximum after the settling time is the MTVV;
 * ``T/en12299_cc``: EN 12299 continuous comfort Cc(t), the 5 s running RMS of the EN 12299-
   weighted acceleration [m/s2];
-* ``T/wz_quality`` and ``T/wz_comfort``: Sperling Wz per window (``--window-s``) or per record,
-  logged at the end of each window [-];
+* ``T/wz_quality`` and ``T/wz_comfort``: Sperling Wz per window (``--window-s``) or per record
+  [-], each logged at the midpoint of the time span its window covers, so that a plot of the
+  points sits over the data it rates; the channel metadata gives the window (``window_s``: the
+  window [start, start + window_s) is stamped at start + window_s / 2, start the log time of
+  its first sample).  Only complete windows are rated: the samples after the last one (a run
+  that stopped, the tail of a log) have no Wz, which the metadata record says;
 
 one field per signal, named as in T, so Foxglove plots ``T/wz_comfort.centre`` against time next
 to ``T.centre``; and a "railride.ride_indices" metadata record with the whole report (JSON), the
-source file and what each topic holds.
+source, what each topic holds and how far Wz reaches.
+
+Two writers of them share this code (:class:`Annotator`, one :class:`_Pass` per topic, fed by
+:class:`~railride.comfort.analysis.IndexStream`):
+
+* ``railride wz LOG --annotate OUT.mcap`` (:meth:`Annotator.to_file`) writes OUT through the
+  log writer of every railride log (:class:`railride.log.writer.RideLogWriter`, with its crash
+  safety): first a copy of LOG's own topics, metadata and attachments
+  (:func:`railride.log.copy.copy_log`), so the annotated log is complete, then the channels
+  above.  Comfort channels LOG already has (a run's log carries them) and its
+  "railride.ride_indices" record are replaced by the ones computed now, never duplicated.  A
+  table has no log to copy: T is then written as the evaluated accelerations, uniform samples
+  [m/s2] (as the indices saw them).
+* ``railride simulate`` and ``railride cosim`` (:class:`LiveComfort`) write the channels of
+  /carbody/acceleration into the run's own log as the run goes, block by block from the sink
+  that receives the FMU's outputs: the same topics, fields and values as ``--annotate`` gives on
+  the finished log (equal to rounding: the overlap-save FFTs and running sums see other block
+  boundaries), and what a stopped run has computed stays in its log.
 
 Log times are the true times of the samples each value describes: sample j of a gap-free
 segment at t0 + j/fs, t0 the log time of the segment's first sample, so a gap in the log (a lost
@@ -30,14 +49,19 @@ The peak between two logged values is in the report (MTVV, Cc max).
 from __future__ import annotations
 
 import json
+import math
 from bisect import bisect_right
+from collections import deque
 from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
 
 from railride.comfort import ride_index, standards
+from railride.comfort.analysis import DEFAULT_TOPIC, IndexStream
 from railride.data.convert import DEFAULT_TOPIC as TABLE_TOPIC
+from railride.errors import UserError
+from railride.log.copy import copy_log
 from railride.log.writer import RideLogWriter, float64_topic, log_times_ns, open_log, \
     ros2_field_name
 
@@ -46,20 +70,41 @@ from railride.log.writer import RideLogWriter, float64_topic, log_times_ns, open
 #: nothing above a few hertz, and at the sample rate Foxglove flags them as high-frequency topics
 SERIES_RATE_HZ = 10.0
 
+#: what the comfort topics of a topic T are named after T/ (iso2631_rms_ ends in the weighting)
+COMFORT_SUFFIXES = ("iso2631_rms_wb", "iso2631_rms_wk", "iso2631_rms_wd", "en12299_cc",
+                    "wz_quality", "wz_comfort")
+
+#: the metadata record of the indices
+RECORD = "railride.ride_indices"
+
+
+def is_comfort_topic(name: str, evaluated: str) -> bool:
+    """Whether ``name`` is one of the comfort topics of the evaluated topic ``evaluated``."""
+    return name in {f"{evaluated}/{suffix}" for suffix in COMFORT_SUFFIXES}
+
 
 class _Pass:
-    """Annotations of one topic: gets the uniform samples of one :func:`analyse` pass."""
+    """Annotations of one topic: gets the uniform samples and Wz values of an
+    :class:`~railride.comfort.analysis.IndexStream` (its listener)."""
 
-    def __init__(self, annotator: "Annotator", prefix: str, topic: str):
+    def __init__(self, annotator: "Annotator", prefix: str, topic: str, samples: bool):
         self.annotator = annotator
         self.prefix = prefix
         self.topic = topic
+        self.samples = samples  # whether T itself is written (a table's columns)
         self.names: list[str] = []
         self.fields: list[str] = []
+        self.topics = []
+        self.window_s = None
+        self.wz_values = 0
+        self._wz_end_ns: int | None = None
+        self._last_ns: int | None = None
 
-    def begin(self, fs_hz, t0_ns, names, directions, axes):
+    def begin(self, fs_hz, t0_ns, names, directions, axes, record_len, records_per_value):
         self.fs, self.names = fs_hz, list(names)
         self.stride = max(1, round(fs_hz / SERIES_RATE_HZ))
+        self.record_len, self.per_value = record_len, records_per_value
+        self.window_s = record_len * records_per_value / fs_hz
         self.fields = []
         for name in names:
             field = base = ros2_field_name(name)
@@ -85,7 +130,6 @@ class _Pass:
         self.running = [standards.StreamingRunningRms(round(tau * fs_hz), (len(rows),))
                         for _, rows, tau in self.specs]
         self.iso = iso
-        samples = float64_topic(self.topic, [(f, nm, "m/s2") for f, nm in zip(self.fields, names)])
         notes = {"sample_rate_hz": f"{fs_hz / self.stride:.9g}",
                  "sampling": f"every {self.stride}th value of the {fs_hz:.9g} Hz series, exactly "
                              f"(not averaged), from the first sample of each gap-free segment"}
@@ -95,19 +139,44 @@ class _Pass:
         series.append(float64_topic(f"{self.topic}/en12299_cc",
                                     [(f, nm, "m/s2") for f, nm in zip(self.fields, names)],
                                     notes=notes))
-        self.topics = [samples, *series]
-        self.sample_key = self.annotator._add([samples])
+        wz_notes = {"window_s": f"{self.window_s:.9g}",
+                    "log_time": f"midpoint of the window rated: the window [start, start + "
+                                f"{self.window_s:.9g} s) is logged at start + "
+                                f"{self.window_s / 2:.9g} s, start the log time of its first "
+                                f"sample; only complete windows are rated"}
+        wz = [float64_topic(f"{self.topic}/wz_{k}", [(f, nm, "1") for f, nm in
+                                                     zip(self.fields, self.names)],
+                            notes=wz_notes) for k in ride_index.INDICES]
+        samples = float64_topic(self.topic, [(f, nm, "m/s2") for f, nm in zip(self.fields, names)])
+        self.topics = [samples, *series, *wz] if self.samples else [*series, *wz]
+        self.sample_key = self.annotator._add([samples]) if self.samples else None
         self.series_key = self.annotator._add(series)
+        self.wz_key = self.annotator._add(wz)
         self._raw: list[np.ndarray] = []
         self._written = 0
         self._fed = 0
         # gap-free segments: the stream index of each one's first sample and its log time [ns]
         self._starts, self._origins = [0], [int(t0_ns)]
+        # the records of the current segment, and the (start, end) log times [ns] of the
+        # complete records not rated yet
+        self._segment_fed = self._segment_records = 0
+        self._spans: deque[tuple[int, int]] = deque()
         self.n = n
 
+    def _time_ns(self, j: int) -> int:
+        """Log time of sample j of the current segment (j may be its end) [ns]."""
+        return int(log_times_ns(j, 1, 1.0 / self.fs)[0]) + self._origins[-1]
+
     def feed(self, samples):
-        self._raw.append(samples)
+        if self.samples:
+            self._raw.append(samples)
         self._fed += samples.shape[1]
+        self._segment_fed += samples.shape[1]
+        self._last_ns = self._time_ns(self._segment_fed - 1)
+        L = self.record_len
+        for r in range(self._segment_records, self._segment_fed // L):
+            self._spans.append((self._time_ns(r * L), self._time_ns((r + 1) * L)))
+        self._segment_records = self._segment_fed // L
         self._emit([f.process(samples[rows]) for f, (_, rows, _) in zip(self.filters,
                                                                           self.specs)])
 
@@ -118,6 +187,7 @@ class _Pass:
         else:
             self._starts.append(self._fed)
             self._origins.append(int(t0_ns))
+        self._segment_fed = self._segment_records = 0
 
     def end(self):
         self._emit([f.finish() for f in self.filters])
@@ -138,8 +208,9 @@ class _Pass:
         m = outputs[0].shape[-1]
         if not m:
             return
-        raw = np.concatenate(self._raw, axis=-1)
-        self._raw = [raw[:, m:]]
+        if self.samples:
+            raw = np.concatenate(self._raw, axis=-1)
+            self._raw = [raw[:, m:]]
         cc = np.empty((self.n, m))
         n_iso = len(self.iso)
         columns = list(outputs[:n_iso])
@@ -150,70 +221,68 @@ class _Pass:
         writer, a = self.annotator.writer, self._written
         for first, stop, start, origin in self._pieces(a, a + m):
             times = log_times_ns(first - start, stop - first, 1.0 / self.fs) + np.uint64(origin)
-            writer.write_series(self.sample_key, times, raw[:, first - a:stop - a].T)
+            if self.samples:
+                writer.write_series(self.sample_key, times, raw[:, first - a:stop - a].T)
             kept = np.arange((start - first) % self.stride, stop - first, self.stride)
             if kept.size:
                 writer.write_series(self.series_key, times[kept], series[:, first - a + kept].T)
         self._written += m
 
-    def record_ends_ns(self, record_s: float) -> np.ndarray:
-        """Log time just after each complete record of ``record_s`` [s] [ns]: records are cut
-        from the first sample of each gap-free segment, as the analysis cuts them."""
-        length = round(record_s * self.fs)
-        bounds = [*self._starts, self._fed]
-        ends = [log_times_ns(int(r * length), 1, 1.0 / self.fs) + np.uint64(origin)
-                for a, b, origin in zip(bounds[:-1], bounds[1:], self._origins)
-                for r in range(1, (b - a) // length + 1)]
-        return np.concatenate(ends) if ends else np.empty(0, np.uint64)
-
-    def write_wz(self, analysis) -> None:
-        """Wz per window (or per record) of this pass's signals, at the end of each one."""
-        rows = [next(i for i, s in enumerate(analysis.signals)
-                     if s["signal"] == f"{self.prefix}{name}") for name in self.names]
-        if not analysis.per_record:
-            return
-        ends = self.record_ends_ns(analysis.record_s)
-        if ends.size != analysis.per_record["quality"].shape[1]:
-            raise RuntimeError(f"the annotation counts {ends.size} records of {self.topic}, the "
-                               f"analysis {analysis.per_record['quality'].shape[1]}")
-        if analysis.per_window:
-            a, b, _ = analysis.per_window[0]
-            per_window = round((b - a) / analysis.record_s)
-            times = ends[per_window - 1::per_window][:len(analysis.per_window)]
-            values = {k: np.array([[v[k][i] for i in rows] for _, _, v in analysis.per_window])
-                      for k in ride_index.INDICES}
-        else:
-            times = ends
-            values = {k: analysis.per_record[k][rows].T for k in ride_index.INDICES}
-        topics = [float64_topic(f"{self.topic}/wz_{k}", [(f, nm, "1") for f, nm in
-                                                         zip(self.fields, self.names)])
-                  for k in ride_index.INDICES]
-        key = self.annotator._add(topics)
+    def wz(self, values) -> None:
+        """Wz of the next complete windows (or records), {index: (signals, m)} [-]: each at the
+        midpoint of the time span its window covers."""
+        m = values[ride_index.INDICES[0]].shape[1]
+        times = np.empty(m, np.uint64)
+        for i in range(m):
+            spans = [self._spans.popleft() for _ in range(self.per_value)]
+            times[i] = (spans[0][0] + spans[-1][1]) // 2
+            self._wz_end_ns = spans[-1][1]
+        self.wz_values += m
         self.annotator.writer.write_series(
-            key, times, np.hstack([values[k] for k in ride_index.INDICES]))
+            self.wz_key, times, np.hstack([values[k].T for k in ride_index.INDICES]))
+
+    def coverage(self) -> str:
+        """How far Wz reaches: the windows rated and the samples after the last one."""
+        if self.window_s is None:
+            return f"{self.topic}: no samples"
+        rated = f"{self.topic}: {self.wz_values} complete windows of {self.window_s:.9g} s rated"
+        if self._last_ns is None:
+            return rated
+        h = 1.0 / self.fs
+        end = self._wz_end_ns if self._wz_end_ns is not None else self._origins[0]
+        tail = max(0.0, (self._last_ns - end) * 1e-9 + h)
+        return (f"{rated}; the last {tail:.9g} s of samples, after the last complete window, "
+                f"have no Wz (an incomplete window is not rated)" if tail > h / 2 else rated)
 
 
 class Annotator:
-    """Context manager around one annotation log; started by the first pass, finished (with a
-    record of why it ends, whatever happens) on the way out.
+    """The comfort channels of one or more topics, into one log's writer.
 
     Parameters
     ----------
-    out : Path
-        The annotation log (checked by the caller against the inputs).
+    writer : RideLogWriter
+        The log: a run's own, started and finished by the run (:class:`LiveComfort`), or an
+        annotation log of its own (:meth:`to_file`), started by the first topic or
+        :meth:`copy_input` and finished (with a record of why it ends, whatever happens) on the
+        way out of the context manager.
     source : Path
         The evaluated file, named in the metadata.
     command : str
         The command line, for the metadata.
     """
 
-    def __init__(self, out: Path, source: Path, command: str = ""):
-        self.out = Path(out)
+    def __init__(self, writer: RideLogWriter, source: Path, command: str = ""):
+        self.writer = writer
         self.source = Path(source)
         self.command = command
-        self.writer = RideLogWriter(self.out, None, topics=())
         self.passes: list[_Pass] = []
+        self.foreign: list[str] = []
         self._stack = ExitStack()
+
+    @classmethod
+    def to_file(cls, out: Path, source: Path, command: str = "") -> "Annotator":
+        """An annotation log ``out`` (checked by the caller against the inputs) of ``source``."""
+        return cls(RideLogWriter(Path(out), None, topics=()), source, command)
 
     def __enter__(self) -> "Annotator":
         return self
@@ -221,39 +290,134 @@ class Annotator:
     def __exit__(self, *exc_info):
         return self._stack.__exit__(*exc_info)
 
-    def listener(self, prefix: str, topic: str | None) -> _Pass:
-        """The listener of an :func:`~railride.comfort.analysis.analyse` pass over ``topic``
-        (None for a table), whose signals are named ``prefix + field``."""
-        p = _Pass(self, prefix, topic or TABLE_TOPIC)
+    def _start(self) -> None:
+        if not self.writer.started:
+            self.writer.path.parent.mkdir(parents=True, exist_ok=True)
+            self._stack.enter_context(open_log(self.writer))
+
+    def copy_input(self, evaluated: list[str]) -> None:
+        """Copy the source log's topics, metadata and attachments first, but the comfort
+        topics of the ``evaluated`` topics and the indices' record, which are computed anew."""
+        self._start()
+        self.foreign = copy_log(
+            self.source, self.writer,
+            skip_topic=lambda name: any(is_comfort_topic(name, t) for t in evaluated),
+            skip_metadata=lambda name: name == RECORD)
+
+    def listener(self, prefix: str, topic: str | None, samples: bool = False) -> _Pass:
+        """The listener of an :class:`~railride.comfort.analysis.IndexStream` over ``topic``
+        (None for a table), whose signals are named ``prefix + field``; ``samples``: also write
+        the evaluated samples as the topic itself."""
+        p = _Pass(self, prefix, topic or TABLE_TOPIC, samples)
         self.passes.append(p)
         return p
 
     def _add(self, topics) -> str:
-        if not self.writer.started:
-            self.out.parent.mkdir(parents=True, exist_ok=True)
-            self._stack.enter_context(open_log(self.writer))
+        self._start()
         return self.writer.add_series(topics)
 
-    def write_indices(self, analysis) -> None:
-        """Wz over time and the report's metadata record; call once the analysis is done."""
-        for p in self.passes:
-            p.write_wz(analysis)
+    def write_indices(self, analysis, **notes: str) -> None:
+        """The report's metadata record (``analysis`` None when there is no report: ``notes``
+        say why); call once the analysis is done."""
         topics = {t.name: t for p in self.passes for t in p.topics}
-        self.writer.add_metadata("railride.ride_indices", {
+        record = {
             "source": str(self.source.resolve()),
             "command": self.command,
-            "report_json": json.dumps(analysis.as_json()),
+            "report_json": "" if analysis is None else json.dumps(analysis.as_json()),
             "log_time": "the true times of the samples described: sample j of a gap-free "
                         "segment at t0 + j / fs, t0 its first sample's log time; running RMS "
                         f"and Cc(t) every n-th value (n = round(fs / {SERIES_RATE_HZ:g} Hz)); Wz "
-                        "at the end of each window (or record)",
+                        "at the midpoint of the window (or record) it rates",
+            "wz_coverage": "; ".join(p.coverage() for p in self.passes),
             "topics": "; ".join(
-                [f"{name}: evaluated accelerations [m/s2]" for p in self.passes
-                 for name in [p.topic]]
+                [f"{p.topic}: evaluated accelerations [m/s2]" for p in self.passes]
                 + [f"{name}: ISO 2631-1 running RMS, 1 s, {name.rsplit('_', 1)[1].capitalize()}"
                    f" (ISO 8041) [m/s2]" for name in topics if "/iso2631_rms_" in name]
                 + [f"{p.topic}/en12299_cc: EN 12299 Cc(t), 5 s running RMS, EN 12299:2009 "
                    f"Table A.1 weightings [m/s2]" for p in self.passes]
-                + [f"{p.topic}/wz_quality, {p.topic}/wz_comfort: Sperling Wz ({analysis.method})"
-                   for p in self.passes]),
-        })
+                + [f"{p.topic}/wz_quality, {p.topic}/wz_comfort: Sperling Wz "
+                   f"({'-' if analysis is None else analysis.method}) per window of "
+                   f"{p.window_s:.9g} s" for p in self.passes if p.window_s is not None]),
+            **notes,
+        }
+        if self.foreign:
+            record["not_copied"] = ("topics of the source not in railride's layout (float64 "
+                                    "ROS 2 CDR messages), left out: " + ", ".join(self.foreign))
+        self.writer.add_metadata(RECORD, record)
+
+
+#: samples a run's comfort channels are computed over at once [s]: the weighting filters'
+#: overlap-save FFTs cost less per sample on longer blocks (an 8 s FIR), and the channels then
+#: lag the run by at most this much
+LIVE_BLOCK_S = 2.0
+
+
+class LiveComfort:
+    """The comfort channels of /carbody/acceleration in a run's own log, computed as it runs.
+
+    A sink for the runner in place of ``log.write_samples`` (:meth:`write_samples`, same
+    arguments): each block goes to the log, and every :data:`LIVE_BLOCK_S` of samples the
+    accelerations go through the same :class:`~railride.comfort.analysis.IndexStream` and
+    :class:`Annotator` as ``railride wz --annotate`` (default options), whose series go into the
+    same log through the same writer. :meth:`finish`, on the way out of any run that ends with
+    a log (complete, stopped, FMU error), computes the rest and writes the report's record.
+
+    Build it with :meth:`for_log`, which gives None for a log without the topic.
+    """
+
+    def __init__(self, log: RideLogWriter, topic: str, command: str = ""):
+        self.log = log
+        self.topic = topic
+        names = [t.name for t in log.topics]
+        i = names.index(topic)
+        first = sum(len(t.fields) for t in log.topics[:i])
+        self.columns = slice(first, first + len(log.topics[i].fields))
+        self.fields = [f.name for f in log.topics[i].fields]
+        self.annotator = Annotator(log, log.path, command)
+        self.stream = IndexStream(listener=self.annotator.listener(f"{topic}.", topic))
+        self.block = max(1, math.ceil(LIVE_BLOCK_S / log.step_size_s))
+        self._pending: list[np.ndarray] = []
+        self._pending_n = 0
+        self._first = 0  # sample index of the first pending one
+        self._fed = 0
+
+    @classmethod
+    def for_log(cls, log: RideLogWriter, command: str = "",
+                topic: str = DEFAULT_TOPIC) -> "LiveComfort | None":
+        """The comfort channels of ``topic`` in ``log``, None if the log has no such topic."""
+        if topic not in {t.name for t in log.topics}:
+            return None
+        return cls(log, topic, command)
+
+    def write_samples(self, first_sample: int, outputs: np.ndarray) -> None:
+        """Log the samples (``RideLogWriter.write_samples``) and feed their accelerations."""
+        self.log.write_samples(first_sample, outputs)
+        if not self._pending_n:
+            self._first = first_sample
+        self._pending.append(outputs[:, self.columns].T.copy())
+        self._pending_n += len(outputs)
+        if self._pending_n >= self.block:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._pending_n:
+            return
+        x = np.concatenate(self._pending, axis=1)
+        self._pending, self._pending_n = [], 0
+        t_ns = self.log.sample_times_ns(self._first, x.shape[1]).astype(np.int64)
+        self._fed += x.shape[1]
+        self.stream.feed(self.fields, t_ns, x)
+
+    def finish(self, stop_reason: str | None = None) -> None:
+        """Compute the rest of the channels and write the report's record; ``stop_reason``:
+        why the run stopped early (None: it completed)."""
+        self._flush()
+        self.stream.end()
+        run = ("complete" if stop_reason is None else
+               f"stopped early ({stop_reason}): the indices cover the samples logged")
+        try:
+            analysis = self.stream.analysis(f"{self.topic}.", self.topic, self._fed)
+        except UserError as exc:
+            self.annotator.write_indices(None, run=run, no_report=str(exc))
+            return
+        self.annotator.write_indices(analysis, run=run)

@@ -669,12 +669,15 @@ class WzAccumulator:
         """Per complete window: (start_s, end_s, {"quality": ..., "comfort": ...}) [s], [-]."""
         if not self.records_per_window:
             return []
-        rpw, out = self.records_per_window, []
-        for w in range(self.n_records // rpw):
-            psd = self._window_psd[w] / rpw
-            out.append((w * rpw * self.record_s, (w + 1) * rpw * self.record_s,
-                        self.wz(method, w * rpw, (w + 1) * rpw, psd)))
-        return out
+        return [self.window(method, w)
+                for w in range(self.n_records // self.records_per_window)]
+
+    def window(self, method: str, w: int):
+        """Window ``w`` (complete): (start_s, end_s, {"quality": ..., "comfort": ...}) [s], [-]."""
+        rpw = self.records_per_window
+        psd = self._window_psd[w] / rpw
+        return (w * rpw * self.record_s, (w + 1) * rpw * self.record_s,
+                self.wz(method, w * rpw, (w + 1) * rpw, psd))
 
     def per_record(self, method: str):
         """Wz of each record alone, {"quality": (n_signals, n_records), ...} [-].

@@ -44,6 +44,7 @@ from typing import Callable, Mapping
 import numpy as np
 from fmpy.fmi2 import fmi2True, fmi2ValueReference
 
+from railride.comfort.annotate import LiveComfort
 from railride.errors import UserError
 from railride.files import check_output_file, is_write_error
 from railride.fmi.build import file_sha256
@@ -198,7 +199,8 @@ def _topics(members: list[_Member]) -> tuple[tuple[LogTopic, ...], list[tuple[in
 def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = None,
                step_s: float | None = None, settings: Mapping[str, str] = {},
                stop: threading.Event | None = None, command: str = "",
-               on_log: Callable[[str, LogMessage], None] | None = None) -> CosimOutcome:
+               on_log: Callable[[str, LogMessage], None] | None = None,
+               comfort: bool = True) -> CosimOutcome:
     """Run the SSP's system from its start time for ``duration_s`` at the fixed step
     ``step_s`` [s], every step into the MCAP log ``out``.
 
@@ -207,6 +209,9 @@ def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = N
     ends the run with a ``railride.stop`` record giving the component, the FMU's messages and
     the time; a set ``stop`` event (SIGINT/SIGTERM when ``stop`` is None) after the current
     step. ``on_log(component, message)`` sees every message of every FMU as it comes.
+    With ``comfort`` the log also carries the comfort channels of the vehicle's
+    /carbody/acceleration, computed as the run goes (:class:`~railride.comfort.annotate.
+    LiveComfort`; none without a vehicle component).
     """
     started = time.monotonic()
     system = read_ssp(ssp)
@@ -253,23 +258,30 @@ def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = N
         topics, columns = _topics(order)
         out.parent.mkdir(parents=True, exist_ok=True)
         log = RideLogWriter(out, h, topics=topics)
+        live = LiveComfort.for_log(log, command) if comfort else None
         master = _Master(system, order, h, t0)
         try:
             log.start()
             _write_metadata(log, system, order, h, n_steps, command)
-            steps, reason = master.run(n_steps, log, columns, stop)
+            try:
+                steps, reason = master.run(n_steps, live or log, columns, stop)
+                failure = None
+            except _ComponentError as exc:
+                failure = exc
+                reason = f"component {failure.component!r}: {failure.error}"
+            if live is not None:
+                live.finish(reason)
+            if failure is not None:
+                log.add_metadata("railride.stop", _stop_record(failure.error.time_s - t0,
+                                                               failure.error.steps, reason))
+                log.finish()
+                brief = f"component {failure.component!r}: {failure.error.brief}"
+                return CosimOutcome(out, failure.error.steps, h, time.monotonic() - started,
+                                    brief, brief)
             if reason:
                 log.add_metadata("railride.stop", _stop_record(steps * h, steps, reason))
             log.finish()
             return CosimOutcome(out, steps, h, time.monotonic() - started, reason)
-        except _ComponentError as failure:
-            text = f"component {failure.component!r}: {failure.error}"
-            log.add_metadata("railride.stop", _stop_record(failure.error.time_s - t0,
-                                                           failure.error.steps, text))
-            log.finish()
-            brief = f"component {failure.component!r}: {failure.error.brief}"
-            return CosimOutcome(out, failure.error.steps, h, time.monotonic() - started,
-                                brief, brief)
         except BaseException as exc:
             if isinstance(exc, OSError) and is_write_error(exc) and log.started:
                 reason = f"cannot write the log: {exc.strerror or exc}"

@@ -25,6 +25,7 @@ import numpy as np
 
 from railride import __version__
 from railride.carbody import CARBODY_OPTIONS, check_carbody_value
+from railride.comfort.annotate import LiveComfort
 from railride.errors import Interrupted, RunError, UserError
 from railride.files import check_output_file, is_write_error
 from railride.limits import check_disk_space
@@ -108,6 +109,10 @@ class SimulationConfig:
     start_time_ns
         Log time of the first sample [ns since the Unix epoch]: 0 keeps log time = simulation
         time; a wall-clock instant makes Foxglove show the run at that date.
+    comfort
+        Whether the log carries the comfort channels of /carbody/acceleration, computed as
+        the run goes (:class:`railride.comfort.annotate.LiveComfort`); ``--no-comfort`` clears
+        it.
     """
 
     out: Path
@@ -128,6 +133,7 @@ class SimulationConfig:
     damper_series_stiffness_n_m: float | None = None
     settings: Mapping[str, str] = field(default_factory=dict)
     start_time_ns: int = 0
+    comfort: bool = True
 
     @property
     def n_steps(self) -> int:
@@ -421,15 +427,32 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
             config.out.parent.mkdir(parents=True, exist_ok=True)
             log = RideLogWriter(config.out, config.step_size_s,
                                 start_time_ns=config.start_time_ns)
+            comfort = LiveComfort.for_log(log, command) if config.comfort else None
             try:
                 log.start()
+                error = None
                 with _progress_bar(progress, config) as advance:
                     _write_metadata(log, config, runner, values, command)
-                    result = runner.run(config.n_steps, config.step_size_s, log.write_samples,
-                                        parameters=overrides, stop=stop, progress=advance,
-                                        inputs=inputs)
-                if result.interrupted:
+                    try:
+                        result = runner.run(config.n_steps, config.step_size_s,
+                                            (comfort or log).write_samples, parameters=overrides,
+                                            stop=stop, progress=advance, inputs=inputs)
+                    except FmuError as exc:
+                        error = exc
+                if error is not None:
+                    reason = str(error)
+                elif result.interrupted:
                     reason = getattr(stop, "reason", "interrupted by a stop request")
+                else:
+                    reason = None
+                if comfort is not None:
+                    comfort.finish(reason)
+                if error is not None:
+                    log.add_metadata("railride.stop", _stop_record(error.time_s, error.steps,
+                                                                   reason))
+                    outcome = SimulationOutcome(config.out, error.steps, config.step_size_s,
+                                                time.monotonic() - started, reason, error)
+                elif reason is not None:
                     log.add_metadata("railride.stop", _stop_record(result.end_time_s,
                                                                    result.steps, reason))
                     outcome = SimulationOutcome(config.out, result.steps, config.step_size_s,
@@ -439,12 +462,6 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
                                                 result.wall_s)
                 log.finish()
                 return outcome
-            except FmuError as error:
-                log.add_metadata("railride.stop", _stop_record(error.time_s, error.steps,
-                                                               str(error)))
-                log.finish()
-                return SimulationOutcome(config.out, error.steps, config.step_size_s,
-                                         time.monotonic() - started, str(error), error)
             except BaseException as exc:
                 if isinstance(exc, OSError) and is_write_error(exc) and log.started:
                     reason = f"cannot write the log: {exc.strerror or exc}"

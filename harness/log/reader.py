@@ -651,11 +651,18 @@ class LogReader:
         self.topics: set[str] = set()
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: dict[str, bytes] = {}
+        #: media type of each attachment
+        self.media_types: dict[str, str] = {}
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._decoders: dict[int, ChannelDecoder] = {}
         self._factories = decoder_factories()
         self._summary: LogSummary | None | bool = False
+
+    def channel(self, topic: str) -> tuple[Channel, Schema | None] | None:
+        """The first channel of ``topic`` met so far and its schema, or None."""
+        channel = next((c for c in self._channels.values() if c.topic == topic), None)
+        return None if channel is None else (channel, self._schemas.get(channel.schema_id))
 
     def _wanted(self, topic: str) -> bool:
         return self.wanted_topics is None or topic in self.wanted_topics
@@ -1036,6 +1043,7 @@ class LogReader:
                     self.metadata[record.name] = dict(record.metadata)
                 elif opcode == Opcode.ATTACHMENT:
                     self.attachments[record.name] = bytes(record.data)
+                    self.media_types[record.name] = record.media_type
             if pending is not None:
                 yield from emit(chunk_blocks())
             if top_level:
