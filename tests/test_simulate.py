@@ -49,6 +49,15 @@ def columns(log):
     return np.column_stack([log[t.name].fields[f.name] for t in RIDE_TOPICS for f in t.fields])
 
 
+def ride_messages(reader):
+    """Messages of the ride topics by the summary (the comfort channels beside them not
+    counted)."""
+    summary = reader.get_summary()
+    ride = {t.name for t in RIDE_TOPICS}
+    return sum(n for c, n in summary.statistics.channel_message_counts.items()
+               if summary.channels[c].topic in ride)
+
+
 def fmpy_reference(fmu, n_steps, h, reals, integers={}):
     """The FMU's outputs at t = k*h from a plain fmpy loop, independent of railride's runner."""
     md = read_model_description(str(fmu))
@@ -179,7 +188,7 @@ def test_fmu_error_is_shown_and_the_log_finished(stub, tmp_path, capsys):
     assert "stub failure at t = 0.5 s" in log.metadata["railride.stop"]["reason"]
     np.testing.assert_array_equal(columns(log), expected_outputs(250, H))
     with open(out, "rb") as stream:
-        assert make_reader(stream).get_summary().statistics.message_count == 251 * len(RIDE_TOPICS)
+        assert ride_messages(make_reader(stream)) == 251 * len(RIDE_TOPICS)
 
 
 def spawn_simulate(fmu, out, *extra):
@@ -215,8 +224,9 @@ def test_signal_stops_after_the_step_and_finishes_the_log(stub, tmp_path, signum
     np.testing.assert_array_equal(columns(log), expected_outputs(samples - 1, H))
     with open(out, "rb") as stream:
         reader = make_reader(stream, validate_crcs=True)
-        assert reader.get_summary().statistics.message_count == samples * len(RIDE_TOPICS)
-        assert sum(1 for _ in reader.iter_messages()) == samples * len(RIDE_TOPICS)
+        assert ride_messages(reader) == samples * len(RIDE_TOPICS)
+        assert sum(1 for _ in reader.iter_messages(topics=[t.name for t in RIDE_TOPICS])) \
+            == samples * len(RIDE_TOPICS)
 
 
 def test_sigkilled_writer_leaves_its_completed_chunks(stub, tmp_path):
