@@ -125,8 +125,9 @@ class _Pass:
                           []).append(i)
         self.specs = ([(w, rows, standards.ISO2631_RUNNING_S) for w, rows in iso.items()]
                       + [(w, rows, standards.EN12299_RMS_S) for w, rows in en.items()])
-        self.filters = [standards.StreamingWeighting([w], fs_hz, (len(rows),))
-                        for w, rows, _ in self.specs]
+        # one filter bank for every signal: one FFT of the samples serves every weighting
+        self.weighting = standards.StreamingWeighting(
+            list(dict.fromkeys(w for w, _, _ in self.specs)), fs_hz, (n,))
         self.running = [standards.StreamingRunningRms(round(tau * fs_hz), (len(rows),))
                         for _, rows, tau in self.specs]
         self.iso = iso
@@ -177,8 +178,7 @@ class _Pass:
         for r in range(self._segment_records, self._segment_fed // L):
             self._spans.append((self._time_ns(r * L), self._time_ns((r + 1) * L)))
         self._segment_records = self._segment_fed // L
-        self._emit([f.process(samples[rows]) for f, (_, rows, _) in zip(self.filters,
-                                                                          self.specs)])
+        self._emit(self.weighting.process(samples))
 
     def gap(self, t0_ns):
         """The samples fed from now on follow a gap; the first of them is at ``t0_ns`` [ns]."""
@@ -190,7 +190,7 @@ class _Pass:
         self._segment_fed = self._segment_records = 0
 
     def end(self):
-        self._emit([f.finish() for f in self.filters])
+        self._emit(self.weighting.finish())
 
     def _pieces(self, first, stop):
         """(first, stop, segment's first index, its log time) of the parts of the stream
@@ -204,7 +204,9 @@ class _Pass:
             first, i = end, i + 1
 
     def _emit(self, weighted):
-        outputs = [r.feed(w[next(iter(w))] ** 2) for r, w in zip(self.running, weighted)]
+        """Weighted accelerations {weighting: (signals, m)} [m/s^2] to the running RMS."""
+        outputs = [r.feed((weighted[w] if len(rows) == self.n else weighted[w][rows]) ** 2)
+                   for r, (w, rows, _) in zip(self.running, self.specs)]
         m = outputs[0].shape[-1]
         if not m:
             return
