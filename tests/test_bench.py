@@ -14,7 +14,7 @@ from railride.studies.bench import SECTIONS, BenchReport, Figure, Settings
 
 TINY = Settings(fmu_steps=400, fmu_rounds=2, wz_duration_s=6.0, wz_foreign_duration_s=6.0,
                 wz_repeats=2, paper_repeats=1, sweep_points=2, sweep_duration_s=6.0,
-                sweep_rounds=1)
+                sweep_rounds=1, comfort_duration_s=6.0, comfort_rounds=2)
 
 
 #: the bench in a child process: it loads FMUs on pythonfmu's binary, which must stay out of
@@ -44,7 +44,8 @@ def report():
 
 def test_every_figure_has_a_value_per_repeat(report):
     keys = {f.key: f for f in report.figures}
-    repeats = {"fmu": TINY.fmu_rounds, "wz": TINY.wz_repeats, "paper": TINY.paper_repeats}
+    repeats = {"fmu": TINY.fmu_rounds, "wz": TINY.wz_repeats, "paper": TINY.paper_repeats,
+               "comfort": TINY.comfort_rounds}
     for name in ("real", "noop"):
         for loop in ("dostep", "dostep_getreal", "bare", "pipeline", "fixed"):
             assert f"fmu.{name}.{loop}" in keys
@@ -55,7 +56,8 @@ def test_every_figure_has_a_value_per_repeat(report):
                 "sweep.wall_1", "ratio.pipeline_real_over_bare_noop",
                 "ratio.bare_real_over_bare_noop", "ratio.raw_real_over_raw_noop_c",
                 "ratio.raw_inputs_real_over_raw_inputs_noop_c",
-                "ratio.pipeline_real_over_raw_noop_c"):
+                "ratio.pipeline_real_over_raw_noop_c", "comfort.with", "comfort.without",
+                "comfort.cost", "comfort.share", "comfort.log_with", "comfort.log_without"):
         assert key in keys
     for f in report.figures:
         assert f.values and all(math.isfinite(v) for v in f.values), f.key

@@ -1,4 +1,5 @@
-"""Measure this machine's performance: FMU steps, simulate vs a bare fmpy loop, wz, paper, sweeps.
+"""Measure this machine's performance: FMU steps, simulate vs a bare fmpy loop, wz, paper, sweeps,
+comfort channels.
 
 Each figure is the min / median / max of repeated runs, printed with the machine (cores, CPU,
 Python, numpy and its BLAS) and the 1-minute load average before and after each section:
@@ -14,7 +15,11 @@ Python, numpy and its BLAS) and the 1-minute load average before and after each 
          JSON);
   paper  wall time of the frequency-domain paper study;
   sweep  a sweep of full points (300 s at 500 Hz; 30 s with --quick) on one worker and on one
-         worker per core, alternating: the time of a point and the speed-up.
+         worker per core, alternating: the time of a point and the speed-up;
+  comfort
+         the comfort channels a run computes as it goes: `railride simulate` with and without
+         them (--no-comfort), 300 s at 500 Hz (60 s with --quick), back to back: their cost per
+         step, their share of the run, and the log's size.
 
 A full run takes a few minutes, --quick about one. On a shared machine the ratios are what to
 compare; absolute rates follow the load.

@@ -20,7 +20,11 @@
 * ``paper``: wall time of the frequency-domain paper study
   (:func:`railride.studies.paper.compute_study`);
 * ``sweep``: a sweep of full points on a local Dask cluster of one worker and of one worker per
-  core, alternating; the wall time of one point and the speed-up.
+  core, alternating; the wall time of one point and the speed-up;
+* ``comfort``: the cost of the comfort channels a run computes as it goes
+  (:class:`railride.comfort.annotate.LiveComfort`): ``railride simulate``'s library call with
+  and without them (``--no-comfort``), the same run back to back on a warm instance,
+  alternating; per step, as a share of the run, and the log's size.
 
 With the machine they ran on (cores, Python, numpy and its BLAS) and the 1-minute load average
 before and after each section. The module uses only interfaces that have been stable since the
@@ -47,7 +51,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 #: the sections of :func:`run_bench`, in the order they run
-SECTIONS = ("fmu", "wz", "paper", "sweep")
+SECTIONS = ("fmu", "wz", "paper", "sweep", "comfort")
 #: communication step of the FMU loops and the pipeline: the simulate default, 500 Hz [s]
 STEP_S = 1 / 500
 
@@ -70,6 +74,9 @@ class Settings:
     sweep_points, sweep_duration_s, sweep_rounds
         Points per sweep, simulated duration of each at 500 Hz [s], rounds of (1 worker,
         one worker per core) [-].
+    comfort_duration_s, comfort_rounds
+        Simulated duration of the runs with and without comfort channels at 500 Hz [s], rounds
+        of (with, without) [-].
     """
 
     fmu_steps: int
@@ -81,6 +88,8 @@ class Settings:
     sweep_points: int
     sweep_duration_s: float
     sweep_rounds: int
+    comfort_duration_s: float = 300.0
+    comfort_rounds: int = 3
 
 
 FULL = Settings(fmu_steps=60_000, fmu_rounds=5, wz_duration_s=600.0, wz_foreign_duration_s=60.0,
@@ -88,7 +97,7 @@ FULL = Settings(fmu_steps=60_000, fmu_rounds=5, wz_duration_s=600.0, wz_foreign_
                 sweep_rounds=2)
 QUICK = Settings(fmu_steps=20_000, fmu_rounds=3, wz_duration_s=60.0, wz_foreign_duration_s=10.0,
                  wz_repeats=2, paper_repeats=2, sweep_points=4, sweep_duration_s=30.0,
-                 sweep_rounds=2)
+                 sweep_rounds=2, comfort_duration_s=60.0, comfort_rounds=2)
 
 
 @dataclass
@@ -237,7 +246,7 @@ def run_bench(quick: bool = False, sections: Sequence[str] = SECTIONS,
     report = BenchReport(machine_info(), quick)
     started = time.perf_counter()
     measure = {"fmu": _fmu_section, "wz": _wz_section, "paper": _paper_section,
-               "sweep": _sweep_section}
+               "sweep": _sweep_section, "comfort": _comfort_section}
     with tempfile.TemporaryDirectory(prefix="railride_bench_") as tmp:
         for section in SECTIONS:
             if section not in sections:
@@ -668,3 +677,51 @@ def _sweep_section(settings: Settings, folder: Path, say) -> tuple[list[Figure],
                           [a["runs_s"] / b["runs_s"] for a, b in zip(results[1], results[cores])],
                           "target >= 1.7 on 2 quiet cores"))
     return figures, ""
+
+
+# -- the comfort channels' cost -----------------------------------------------------------------
+
+def _comfort_section(settings: Settings, folder: Path, say) -> tuple[list[Figure], str]:
+    from railride.fmi.build import build_fmu
+    from railride.fmi.runner import FmuRunner
+    from railride.fmi.simulate import SimulationConfig, simulate
+    from railride.log.writer import output_names
+
+    say("comfort: building the FMU")
+    fmu = build_fmu(folder / "RailVehicle.fmu")
+    n = round(settings.comfort_duration_s / STEP_S)
+    wall: dict[bool, list[float]] = {True: [], False: []}
+    size: dict[bool, list[float]] = {True: [], False: []}
+    with FmuRunner(fmu, output_names()) as runner:
+        simulate(SimulationConfig(out=folder / "warmup.mcap", fmu=fmu, duration_s=1.0,
+                                  sample_rate_hz=1 / STEP_S), runner=runner)
+        for r in range(settings.comfort_rounds):
+            for comfort in (True, False) if r % 2 == 0 else (False, True):
+                say(f"comfort: round {r + 1}/{settings.comfort_rounds}, "
+                    f"{'with' if comfort else 'without'} comfort channels")
+                out = folder / f"comfort_{comfort}.mcap"
+                config = SimulationConfig(out=out, fmu=fmu, duration_s=n * STEP_S,
+                                          sample_rate_hz=1 / STEP_S, comfort=comfort)
+                start = time.perf_counter()
+                outcome = simulate(config, runner=runner)
+                wall[comfort].append(time.perf_counter() - start)
+                if outcome.exit_code != 0:
+                    raise RuntimeError(f"the comfort run ended early: {outcome.stop_reason}")
+                size[comfort].append(out.stat().st_size / 1e6)
+    what = f"{settings.comfort_duration_s:g} s at 500 Hz, whole run / steps"
+    cost = [(a - b) / n * 1e6 for a, b in zip(wall[True], wall[False])]
+    return [
+        Figure("comfort", "comfort.with", "railride simulate, per step", "us",
+               [t / n * 1e6 for t in wall[True]], what),
+        Figure("comfort", "comfort.without", "railride simulate --no-comfort, per step", "us",
+               [t / n * 1e6 for t in wall[False]], what),
+        Figure("comfort", "comfort.cost", "comfort channels, per step", "us", cost,
+               "difference within a round"),
+        Figure("comfort", "comfort.share", "comfort channels, share of the run", "%",
+               [100 * (a - b) / a for a, b in zip(wall[True], wall[False])],
+               "difference / run with them"),
+        Figure("comfort", "comfort.log_with", "log size with comfort channels", "MB",
+               size[True]),
+        Figure("comfort", "comfort.log_without", "log size with --no-comfort", "MB",
+               size[False]),
+    ], ""
