@@ -1,8 +1,9 @@
 """Ride indices of a logged signal: Sperling Wz, ISO 2631-1 and EN 12299, streamed from an MCAP log.
 
-:func:`analyse` reads a topic block by block and feeds every index accumulator, so memory does
-not grow with the log; :class:`Analysis` holds what ``railride wz`` reports, with its text, CSV
-and plot renderings.
+:func:`analyse` reads a topic block by block and feeds every index accumulator
+(:class:`IndexStream`, which a run also feeds with its own blocks as it goes, for the comfort
+channels of its log), so memory does not grow with the log; :class:`Analysis` holds what
+``railride wz`` reports, with its text, CSV and plot renderings.
 """
 
 from __future__ import annotations

@@ -23,7 +23,8 @@ underscores). If several components are vehicles, the first is the ride log's. M
 ``railride.run`` (command, the SSP and its SHA-256, step, steps), ``railride.components``
 (each component's FMU, GUID and SHA-256), ``railride.parameters`` (every parameter set, by
 ``component.variable``, with its unit), ``railride.versions``, ``railride.stop`` when the run
-ends early; the SSD is attached.
+ends early; the SSD is attached. The vehicle's /carbody/acceleration gets its comfort channels
+as in a simulate log (:class:`railride.comfort.annotate.LiveComfort`).
 """
 
 from __future__ import annotations
@@ -350,8 +351,9 @@ class _Master:
             self._guard(m, lambda: slave.fmi2SetReal(slave.component, refs, len(m.inputs), ptr),
                         t, steps)
 
-    def run(self, n_steps: int, log: RideLogWriter, columns, stop: threading.Event):
-        """Initialise and step; (steps taken, why the run stopped early or None)."""
+    def run(self, n_steps: int, log, columns, stop: threading.Event):
+        """Initialise and step into ``log`` (a :class:`RideLogWriter`, or a sink with its
+        ``write_samples``); (steps taken, why the run stopped early or None)."""
         members, h, t0 = self.members, self.h, self.t0
         for m in members:
             m.runner.messages.clear()

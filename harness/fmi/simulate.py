@@ -3,7 +3,9 @@
 :func:`simulate` is the harness behind ``railride simulate``, ``demo``, ``validate`` and
 ``sweep``: it checks a :class:`SimulationConfig` against the FMU before any file exists, runs
 the FMU at the fixed step h = 1/fs, writes every step as it completes (topics and metadata:
-:mod:`railride.log.writer`) and finishes the log whatever happens (FMU error, interrupt).
+:mod:`railride.log.writer`) with the comfort channels of /carbody/acceleration computed as it
+goes (:class:`railride.comfort.annotate.LiveComfort`, unless ``comfort`` is off) and finishes
+the log whatever happens (FMU error, interrupt).
 """
 
 from __future__ import annotations

@@ -10,8 +10,9 @@ it at a wall-clock instant); the publish time equals it.
 
 The same writer, with the same conventions and crash safety, writes every other log railride
 makes: measured data converted from tables (``railride convert``: sample topics with the log
-times of the measurement) and ride-index annotations (``railride wz --annotate``: series topics
-at their own rates, e.g. Wz per window, next to the evaluated accelerations).  Units are in the
+times of the measurement) and ride-index annotations (``railride wz --annotate``, and a run's
+comfort channels in its own log: series topics at their own rates, e.g. Wz per window, next to
+the evaluated accelerations).  Units are in the
 schema comments and in the channel metadata (``unit.<field>``).
 
 Why not :class:`mcap.writer.Writer` for messages: its ``add_message`` costs about 3.6 us per
