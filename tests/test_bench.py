@@ -57,7 +57,7 @@ def test_every_figure_has_a_value_per_repeat(report):
                 "ratio.bare_real_over_bare_noop", "ratio.raw_real_over_raw_noop_c",
                 "ratio.raw_inputs_real_over_raw_inputs_noop_c",
                 "ratio.pipeline_real_over_raw_noop_c", "comfort.with", "comfort.without",
-                "comfort.cost", "comfort.share", "comfort.log_with", "comfort.log_without"):
+                "comfort.cost", "comfort.share", "comfort.cpu_cost", "comfort.log_with", "comfort.log_without"):
         assert key in keys
     for f in report.figures:
         assert f.values and all(math.isfinite(v) for v in f.values), f.key

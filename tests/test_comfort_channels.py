@@ -240,3 +240,21 @@ def test_a_cosim_log_carries_the_vehicle_comfort_channels_and_no_comfort_drops_t
     assert code == 0, err
     log = read_log(plain)
     assert not comfort_topics(log) and RECORD not in log.metadata
+
+
+def test_an_fmu_error_keeps_the_comfort_channels_computed_before_it(tmp_path, capsys):
+    from railride.fmi.stub import build_stub_fmu
+
+    stub = build_stub_fmu(tmp_path / "stub", "scripted")
+    out = tmp_path / "failed.mcap"
+    code, _, err = run_cli(capsys, "simulate", "--fmu", stub, "--out", out, "--duration-s", "20",
+                           "--sample-rate-hz", FS, "--set", "fail_at=7.5", "--quiet")
+    assert code == 1 and "stub failure at t = 7.5 s" in err
+    log = read_log(out)
+    assert log.complete
+    record = log.metadata[RECORD]
+    assert record["run"].startswith("stopped early (") and "stub failure" in record["run"]
+    # 7.5 s of samples: one complete record, rated at its midpoint; the rest has no Wz
+    assert log[f"{TOPIC}/wz_comfort"].log_time_ns.tolist() == [2_500_000_000]
+    assert "1 complete windows of 5 s rated; the last 2.5" in record["wz_coverage"]
+    assert log[f"{TOPIC}/en12299_cc"].log_time_ns[-1] == 7_500_000_000

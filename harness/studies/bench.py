@@ -691,6 +691,7 @@ def _comfort_section(settings: Settings, folder: Path, say) -> tuple[list[Figure
     fmu = build_fmu(folder / "RailVehicle.fmu")
     n = round(settings.comfort_duration_s / STEP_S)
     wall: dict[bool, list[float]] = {True: [], False: []}
+    cpu: dict[bool, list[float]] = {True: [], False: []}
     size: dict[bool, list[float]] = {True: [], False: []}
     with FmuRunner(fmu, output_names()) as runner:
         simulate(SimulationConfig(out=folder / "warmup.mcap", fmu=fmu, duration_s=1.0,
@@ -702,9 +703,10 @@ def _comfort_section(settings: Settings, folder: Path, say) -> tuple[list[Figure
                 out = folder / f"comfort_{comfort}.mcap"
                 config = SimulationConfig(out=out, fmu=fmu, duration_s=n * STEP_S,
                                           sample_rate_hz=1 / STEP_S, comfort=comfort)
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 outcome = simulate(config, runner=runner)
                 wall[comfort].append(time.perf_counter() - start)
+                cpu[comfort].append(time.process_time() - start_cpu)
                 if outcome.exit_code != 0:
                     raise RuntimeError(f"the comfort run ended early: {outcome.stop_reason}")
                 size[comfort].append(out.stat().st_size / 1e6)
@@ -720,6 +722,9 @@ def _comfort_section(settings: Settings, folder: Path, say) -> tuple[list[Figure
         Figure("comfort", "comfort.share", "comfort channels, share of the run", "%",
                [100 * (a - b) / a for a, b in zip(wall[True], wall[False])],
                "difference / run with them"),
+        Figure("comfort", "comfort.cpu_cost", "comfort channels, CPU time per step", "us",
+               [(a - b) / n * 1e6 for a, b in zip(cpu[True], cpu[False])],
+               "this process's CPU time: less sensitive to load than wall time"),
         Figure("comfort", "comfort.log_with", "log size with comfort channels", "MB",
                size[True]),
         Figure("comfort", "comfort.log_without", "log size with --no-comfort", "MB",
