@@ -25,7 +25,7 @@ import time
 import traceback
 import uuid
 from contextlib import ExitStack, contextmanager
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
@@ -362,8 +362,10 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
     record = {"key": key, "point": asdict(point), "status": "failed", "error": None, "wz": [],
               "warnings": [], "log": None, "railride": __version__}
     try:
-        outcome = simulate(point.simulation(log), runner=runner, stop=stop,
-                           command=f"railride sweep (point {key})")
+        # a kept log carries its comfort channels; one that is removed after the analysis
+        # would only cost their computation
+        outcome = simulate(replace(point.simulation(log), comfort=keep_log), runner=runner,
+                           stop=stop, command=f"railride sweep (point {key})")
         if outcome.error is not None:
             record["error"] = f"FMU error: {outcome.error}"
         elif outcome.stop_reason:
