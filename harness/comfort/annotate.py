@@ -350,8 +350,8 @@ class Annotator:
 
 #: samples a run's comfort channels are computed over at once [s]: the weighting filters'
 #: overlap-save FFTs (an 8 s FIR) and the running sums (over the last 5 s) cost less per sample
-#: on longer blocks (5 s instead of 2 s: about 40 % less), and the channels lag the run by at
-#: most this much, one Wz record
+#: on longer blocks (5 s instead of 2 s: about a quarter less CPU time, measured), and the
+#: channels lag the run by at most this much, one Wz record
 LIVE_BLOCK_S = 5.0
 
 
