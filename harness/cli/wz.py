@@ -157,8 +157,6 @@ def run(args: argparse.Namespace) -> int:
         with annotator or nullcontext():
             axes = None if args.axes is None else parse_axes(args.axes, table)
             topic = args.topic or DEFAULT_TOPIC
-            if annotator is not None and not table:
-                annotator.copy_input(sorted({t for t, _ in axes.values()}) if axes else [topic])
             if axes is not None:
                 prefix = f"{Path(args.log).name}:" if table else None
                 analysis = analyse_axes(
@@ -174,6 +172,9 @@ def run(args: argparse.Namespace) -> int:
                                    args.record_s, args.window_s, progress, listener=listener,
                                    **options)
             if annotator is not None:
+                if not table:  # once the log has proven readable: a refused one is not copied
+                    annotator.copy_input(sorted({t for t, _ in axes.values()}) if axes
+                                         else [topic])
                 annotator.write_indices(analysis)
     finally:
         if bar is not None:

@@ -24,9 +24,9 @@ Two writers of them share this code (:class:`Annotator`, one :class:`_Pass` per 
 
 * ``railride wz LOG --annotate OUT.mcap`` (:meth:`Annotator.to_file`) writes OUT through the
   log writer of every railride log (:class:`railride.log.writer.RideLogWriter`, with its crash
-  safety): first a copy of LOG's own topics, metadata and attachments
-  (:func:`railride.log.copy.copy_log`), so the annotated log is complete, then the channels
-  above.  Comfort channels LOG already has (a run's log carries them) and its
+  safety): the channels above as the analysis goes, then, once it succeeded, a copy of LOG's
+  own topics, metadata and attachments (:func:`railride.log.copy.copy_log`), so the annotated
+  log is complete (a refused log leaves what an annotation without the copy left).  Comfort channels LOG already has (a run's log carries them) and its
   "railride.ride_indices" record are replaced by the ones computed now, never duplicated.  A
   table has no log to copy: T is then written as the evaluated accelerations, uniform samples
   [m/s2] (as the indices saw them).
@@ -264,9 +264,8 @@ class Annotator:
     ----------
     writer : RideLogWriter
         The log: a run's own, started and finished by the run (:class:`LiveComfort`), or an
-        annotation log of its own (:meth:`to_file`), started by the first topic or
-        :meth:`copy_input` and finished (with a record of why it ends, whatever happens) on the
-        way out of the context manager.
+        annotation log of its own (:meth:`to_file`), started by the first topic and finished
+        (with a record of why it ends, whatever happens) on the way out of the context manager.
     source : Path
         The evaluated file, named in the metadata.
     command : str
@@ -298,8 +297,8 @@ class Annotator:
             self._stack.enter_context(open_log(self.writer))
 
     def copy_input(self, evaluated: list[str]) -> None:
-        """Copy the source log's topics, metadata and attachments first, but the comfort
-        topics of the ``evaluated`` topics and the indices' record, which are computed anew."""
+        """Copy the source log's topics, metadata and attachments, but the comfort topics of
+        the ``evaluated`` topics and the indices' record, which are computed anew."""
         self._start()
         self.foreign = copy_log(
             self.source, self.writer,
