@@ -258,3 +258,22 @@ def test_an_fmu_error_keeps_the_comfort_channels_computed_before_it(tmp_path, ca
     assert log[f"{TOPIC}/wz_comfort"].log_time_ns.tolist() == [2_500_000_000]
     assert "1 complete windows of 5 s rated; the last 2.5" in record["wz_coverage"]
     assert log[f"{TOPIC}/en12299_cc"].log_time_ns[-1] == 7_500_000_000
+
+
+def test_at_a_rate_whose_step_is_no_whole_nanosecond_the_channels_sit_on_the_samples(
+        built_fmu, tmp_path, capsys):
+    """At 300 Hz the log times are k / fs rounded to the nanosecond: the channels' times are
+    sample times, the same for the run and for annotate (the rate is not re-estimated from
+    rounded intervals, which put them a few ns off after a minute)."""
+    out = tmp_path / "run300.mcap"
+    code, _, err = run_cli(capsys, "simulate", "--fmu", built_fmu, "--out", out,
+                           "--duration-s", "12", "--sample-rate-hz", "300", "--quiet")
+    assert code == 0, err
+    annotated = tmp_path / "annotated300.mcap"
+    code, _, err = run_cli(capsys, "wz", out, "--annotate", annotated)
+    assert code == 0, err
+    live, offline = read_log(out), read_log(annotated)
+    assert_channels_equal(live, offline, comfort_topics(live))
+    samples = set(live[TOPIC].log_time_ns.tolist())
+    for topic in ("iso2631_rms_wb", "en12299_cc"):
+        assert set(live[f"{TOPIC}/{topic}"].log_time_ns.tolist()) <= samples, topic

@@ -70,6 +70,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from railride.errors import UserError
+from railride.log.writer import log_times_ns
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
@@ -1240,6 +1241,12 @@ class UniformSampler:
         mean = float(t[-1] - t[0]) / (t.size - 1)
         self._dt_ns = mean if np.all(np.abs(d - mean) <= self.tolerance * mean + 1) else median
         rate = 1e9 / self._dt_ns
+        whole = round(rate)
+        if whole >= 1 and np.array_equal(t - t[0], log_times_ns(0, t.size, 1.0 / whole)):
+            # k / fs rounded to the nanosecond, as railride logs a whole rate: that rate
+            # exactly, so that the indices' log times fall on the samples' whatever the block
+            # (the mean of rounded intervals is off by up to 0.5 ns over the block)
+            self._dt_ns, rate = 1e9 / whole, float(whole)
         if rate < self.min_rate_hz:
             raise UserError(f"sample rate must be >= {self.min_rate_hz:g} Hz to cover the 30 Hz "
                             f"band [Hz]; got {rate:.6g}")
