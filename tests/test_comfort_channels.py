@@ -277,3 +277,30 @@ def test_at_a_rate_whose_step_is_no_whole_nanosecond_the_channels_sit_on_the_sam
     samples = set(live[TOPIC].log_time_ns.tolist())
     for topic in ("iso2631_rms_wb", "en12299_cc"):
         assert set(live[f"{TOPIC}/{topic}"].log_time_ns.tolist()) <= samples, topic
+
+
+def test_annotate_writes_a_foreign_topic_it_cannot_copy_as_evaluated(tmp_path, capsys):
+    """A JSON log: its topic cannot go through railride's writer as it is, so the annotated
+    log holds it as the evaluated samples (the same times and values), with the channels."""
+    from mcap.writer import Writer
+
+    path = tmp_path / "foreign.mcap"
+    t = np.arange(int(12 * FS)) / FS
+    az = 0.3 * np.sin(2 * np.pi * 1.3 * t)
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        schema = writer.register_schema("Acc", "jsonschema", json.dumps(
+            {"type": "object", "properties": {"az": {"type": "number"}}}).encode())
+        channel = writer.register_channel(TOPIC, "json", schema)
+        for i, value in enumerate(az):
+            ns = i * 5_000_000
+            writer.add_message(channel, ns, json.dumps({"az": float(value)}).encode(), ns)
+        writer.finish()
+    annotated = tmp_path / "annotated.mcap"
+    code, _, err = run_cli(capsys, "wz", path, "--annotate", annotated)
+    assert code == 0, err
+    back = read_log(annotated)
+    np.testing.assert_array_equal(back[TOPIC].log_time_ns, np.arange(t.size) * 5_000_000)
+    np.testing.assert_array_equal(back[TOPIC].fields["az"], az)
+    assert len(comfort_topics(back)) == 5 and "not_copied" not in back.metadata[RECORD]

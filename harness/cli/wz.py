@@ -161,13 +161,15 @@ def run(args: argparse.Namespace) -> int:
                 prefix = f"{Path(args.log).name}:" if table else None
                 analysis = analyse_axes(
                     args.log, axes, args.method, args.record_s, args.window_s, progress,
-                    listener_for=None if annotator is None else (
-                        lambda topic: annotator.listener(prefix or f"{topic}.", topic, table)),
+                        listener_for=None if annotator is None else (
+                        lambda topic: annotator.listener(
+                            prefix or f"{topic}.", topic,
+                            table or not annotator.copies(topic))),
                     **options)
             else:
                 listener = None if annotator is None else annotator.listener(
                     f"{Path(args.log).name}:" if table else f"{topic}.",
-                    None if table else topic, table)
+                    None if table else topic, table or not annotator.copies(topic))
                 analysis = analyse(args.log, topic, args.fields, args.direction, args.method,
                                    args.record_s, args.window_s, progress, listener=listener,
                                    **options)

@@ -26,7 +26,9 @@ Two writers of them share this code (:class:`Annotator`, one :class:`_Pass` per 
   log writer of every railride log (:class:`railride.log.writer.RideLogWriter`, with its crash
   safety): the channels above as the analysis goes, then, once it succeeded, a copy of LOG's
   own topics, metadata and attachments (:func:`railride.log.copy.copy_log`), so the annotated
-  log is complete (a refused log leaves what an annotation without the copy left).  Comfort channels LOG already has (a run's log carries them) and its
+  log is complete (a refused log leaves what an annotation without the copy left).  An
+  evaluated topic that cannot be copied (not in railride's layout, or a log without a summary)
+  is written as the evaluated samples instead, as for a table.  Comfort channels LOG already has (a run's log carries them) and its
   "railride.ride_indices" record are replaced by the ones computed now, never duplicated.  A
   table has no log to copy: T is then written as the evaluated accelerations, uniform samples
   [m/s2] (as the indices saw them).
@@ -61,7 +63,7 @@ from railride.comfort import ride_index, standards
 from railride.comfort.analysis import DEFAULT_TOPIC, IndexStream
 from railride.data.convert import DEFAULT_TOPIC as TABLE_TOPIC
 from railride.errors import UserError
-from railride.log.copy import copy_log
+from railride.log.copy import copy_log, copyable
 from railride.log.writer import RideLogWriter, float64_topic, log_times_ns, open_log, \
     ros2_field_name
 
@@ -300,10 +302,17 @@ class Annotator:
         """Copy the source log's topics, metadata and attachments, but the comfort topics of
         the ``evaluated`` topics and the indices' record, which are computed anew."""
         self._start()
-        self.foreign = copy_log(
+        written = {p.topic for p in self.passes if p.samples}
+        self.foreign = [t for t in copy_log(
             self.source, self.writer,
-            skip_topic=lambda name: any(is_comfort_topic(name, t) for t in evaluated),
-            skip_metadata=lambda name: name == RECORD)
+            skip_topic=lambda name: name in written or any(is_comfort_topic(name, t)
+                                                           for t in evaluated),
+            skip_metadata=lambda name: name == RECORD) if t not in written]
+
+    def copies(self, topic: str) -> bool:
+        """Whether :meth:`copy_input` will copy ``topic`` of the source (railride's layout):
+        if not, the pass over it writes the evaluated samples as the topic instead."""
+        return copyable(self.source, topic)
 
     def listener(self, prefix: str, topic: str | None, samples: bool = False) -> _Pass:
         """The listener of an :class:`~railride.comfort.analysis.IndexStream` over ``topic``
