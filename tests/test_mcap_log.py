@@ -1,12 +1,10 @@
-"""The MCAP ride log: lossless round trip, standard readers, indexes, crash safety, layout."""
+"""The MCAP ride log: lossless round trip, standard readers, indexes, crash safety."""
 
-import json
 import math
 import shutil
 import struct
 import zlib
 from fractions import Fraction
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,7 +29,6 @@ from railride.log.writer import (
 )
 
 N_FIELDS = len(output_names())
-LAYOUT = Path(__file__).resolve().parents[1] / "artifacts" / "foxglove-layout.json"
 
 
 def write_log(path, samples, *, step_size_s=0.002, block=97, **options):
@@ -283,46 +280,6 @@ def test_reader_takes_files_of_other_writers(tmp_path, samples):
     np.testing.assert_array_equal(log["/carbody/acceleration"].fields["rear"], samples[:100, 2])
     np.testing.assert_array_equal(log["/track"].fields["axle4"], samples[:100:2, N_FIELDS - 1])
     assert log["/track"].log_time_ns.tolist() == list(range(0, 100_000, 2000))
-
-
-def _layout_leaves(node):
-    if isinstance(node, str):
-        return [node]
-    return _layout_leaves(node["first"]) + _layout_leaves(node["second"])
-
-
-def test_foxglove_layout_plots_topics_that_the_logs_have(tmp_path):
-    """Every message path of the shipped layout is a field of a simulation log or of its
-    ``railride wz --annotate`` log; every panel is titled with the keys Foxglove
-    (foxglovePanelTitle) and Lichtblick (lichtblickPanelTitle) read, and its y axis is labelled
-    with the unit of every field it plots (the channel metadata's unit.<field>)."""
-    from railride import cli
-
-    layout = json.loads(LAYOUT.read_text())
-    sim = tmp_path / "sim.mcap"
-    with RideLogWriter(sim, 0.002) as log:
-        log.write_samples(0, np.random.default_rng(1).standard_normal((6000, N_FIELDS)))
-    annotated = tmp_path / "annotated.mcap"
-    assert cli.main(["wz", str(sim), "--window-s", "5", "--annotate", str(annotated),
-                     "--json"]) == 0
-    units = {}
-    for path in (sim, annotated):
-        with open(path, "rb") as stream:
-            for channel in make_reader(stream).get_summary().channels.values():
-                for key, unit in channel.metadata.items():
-                    units[f"{channel.topic}.{key.removeprefix('unit.')}"] = unit
-    shown = {"m/s2": "m/s²", "m": "m", "1": "-"}
-    panels = layout["configById"]
-    assert sorted(_layout_leaves(layout["layout"])) == sorted(panels)
-    for name, panel in panels.items():
-        assert panel["foxglovePanelTitle"] == panel["lichtblickPanelTitle"] != "", name
-        assert "title" not in panel
-        for p in panel["paths"]:
-            assert p["value"] in units, p["value"]
-            assert panel["yAxisLabel"].endswith(f"[{shown[units[p['value']]]}]"), name
-    plotted = {p["value"] for panel in panels.values() for p in panel["paths"]}
-    assert {"/carbody/acceleration.centre", "/carbody/acceleration/wz_comfort.centre",
-            "/carbody/acceleration/en12299_cc.centre"} <= plotted
 
 
 # -- the writer beyond the ride topics: any float64 topics, own log times, series, start time

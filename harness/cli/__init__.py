@@ -42,6 +42,7 @@ COMMANDS = {
     "convert": "railride.cli.convert",
     "cosim": "railride.cli.cosim",
     "demo": "railride.cli.demo",
+    "merge-logs": "railride.cli.merge_logs",
     "paper": "railride.cli.paper",
     "reference": "railride.cli.reference",
     "simulate": "railride.cli.simulate",
