@@ -26,7 +26,9 @@ which Foxglove's Plot panel reads too):
   message paths can apply a function (``.@abs``, ``.@negative``, ...) but cannot scale, and the
   script, which both apps run in the browser, costs the log nothing; it publishes
   ``/studio_script/track_mm`` (the prefix both apps require of a script's output topic) with the
-  fields of ``/track``, in mm.
+  fields of ``/track``, in mm (a display topic in mm would add 16 % to a simulate log). Its
+  panel fills in after the others, and Lichtblick 1.28 raises the alert "User script output
+  buffer exceeded" (its cache of script results is bounded; the panel still gets every one).
 
 Every message path is built from :data:`railride.log.writer.RIDE_TOPICS` and the comfort
 topics' names (``T/wz_comfort``, ``T/en12299_cc`` for T = ``/carbody/acceleration``), so a
@@ -57,6 +59,8 @@ CONTROLLER_TOPIC = "/controller"
 CONTROLLER_FIELDS = (("actuator_force_front", "front actuator"),
                      ("actuator_force_rear", "rear actuator"))
 
+#: colours of the runs, a dark and a light shade each: passive blue, active orange
+RUN_COLORS = (("#1f77b4", "#9ecae1"), ("#e6550d", "#fdae6b"))
 X_AXIS_LABEL = "time [s]"
 #: how the units of the channel metadata are printed on the axes
 UNIT_LABELS = {"m/s2": "m/s²", "m": "m", "mm": "mm", "1": "-", "N": "N"}
@@ -65,6 +69,10 @@ POINT_NAMES = {"centre": "centre", "front": "front (above the leading bogie)",
                "rear": "rear (above the trailing bogie)"}
 #: radius of a Wz point is 1.2 times the series' lineSize [px] (Plot panel)
 WZ_POINT_SIZE = 3
+#: height of a legend row above the plot, and what the legend needs beyond its rows [px]: a
+#: "top" legend is ``sidebarDimension`` high (240 px unless set, which leaves little plot), of
+#: which Lichtblick 1.28 showed about 55 px fewer than that as rows (screenshots)
+LEGEND_ROW_PX, LEGEND_PAD_PX = 30, 60
 
 
 def _topic(name: str) -> LogTopic:
@@ -106,8 +114,10 @@ def track_mm_script() -> str:
             f"}}\n")
 
 
-def _series(path: str, label: str, *, points: bool = False) -> dict:
+def _series(path: str, label: str, *, points: bool = False, color: str | None = None) -> dict:
     series = {"value": path, "enabled": True, "timestampMethod": "receiveTime", "label": label}
+    if color:
+        series["color"] = color
     if points:
         series.update(showLine=False, lineSize=WZ_POINT_SIZE)
     return series
@@ -127,7 +137,7 @@ def _plot(title: str, unit: str, quantity: str, series: list[dict], **extra) -> 
         "showPlotValuesInLegend": False,
         "isSynced": True,
         "xAxisVal": "timestamp",
-        "sidebarDimension": 240,
+        "sidebarDimension": LEGEND_ROW_PX * len(series) + LEGEND_PAD_PX,
         **extra,
     }
 
@@ -147,8 +157,6 @@ def _column(*names: str, split: float = 50) -> dict | str:
 
 def single_run_layout() -> dict:
     """The layout of one run's log."""
-    wz_note = "one point per window, at its midpoint"
-    cc_note = f"from {CC_SETTLED_S:g} s, when the weighting has settled and the 5 s window is full"
     panels = {
         "Plot!carbody-acceleration": _plot(
             "Carbody vertical acceleration [m/s²]", "m/s2", "acceleration",
@@ -158,10 +166,10 @@ def single_run_layout() -> dict:
             [_series(f"{TRACK_MM}.axle1", "axle 1 (leading)"),
              _series(f"{TRACK_MM}.axle4", "axle 4 (trailing)")]),
         "Plot!wz-comfort": _plot(
-            f"Sperling Wz, ride comfort, per window [-] ({wz_note})", "1", "Wz",
+            "Sperling Wz (ride comfort) per window, at window midpoints [-]", "1", "Wz",
             [_series(f"{WZ_COMFORT}.{p}", POINT_NAMES[p], points=True) for p in POINTS]),
         "Plot!en12299-cc": _plot(
-            f"EN 12299 continuous comfort Cc(t) [m/s²] ({cc_note})", "m/s2", "Cc",
+            f"EN 12299 comfort Cc(t), settled from {CC_SETTLED_S:g} s [m/s²]", "m/s2", "Cc",
             [_series(f"{CC}.{p}", POINT_NAMES[p]) for p in POINTS],
             minXValue=CC_SETTLED_S),
     }
@@ -177,9 +185,9 @@ def passive_active_layout() -> dict:
     :data:`RUNS`, each run's topics under ``/<run>``."""
     passive, active = (f"/{run}" for run in RUNS)
 
-    def both(topic: str, field: str, what: str, **kw) -> list[dict]:
-        return [_series(f"{prefix}{topic}.{field}", f"{run}, {what}", **kw)
-                for run, prefix in zip(RUNS, (passive, active))]
+    def both(topic: str, field: str, what: str, shade: int = 0, **kw) -> list[dict]:
+        return [_series(f"{prefix}{topic}.{field}", f"{run}, {what}", color=colors[shade], **kw)
+                for run, prefix, colors in zip(RUNS, (passive, active), RUN_COLORS)]
 
     panels = {
         "Plot!acceleration-front": _plot(
@@ -189,10 +197,9 @@ def passive_active_layout() -> dict:
             "Carbody acceleration at the centre, passive and active [m/s²]", "m/s2",
             "acceleration", both(ACCELERATION.name, "centre", "centre")),
         "Plot!wz-comfort": _plot(
-            "Sperling Wz, ride comfort, per window, passive and active [-] (at window midpoints)",
-            "1", "Wz",
+            "Sperling Wz (ride comfort) per window, passive and active [-]", "1", "Wz",
             both(WZ_COMFORT, "front", "front", points=True)
-            + both(WZ_COMFORT, "centre", "centre", points=True)),
+            + both(WZ_COMFORT, "centre", "centre", 1, points=True)),
         "Plot!actuator-force": _plot(
             "Actuator force of the active run [N]", "N", "force",
             [_series(f"{active}{CONTROLLER_TOPIC}.{f}", name) for f, name in CONTROLLER_FIELDS]),
