@@ -7,8 +7,9 @@ log (:class:`~railride.log.writer.RideLogWriter`): the same schemas (float64 fie
 the schema comments and the channel metadata; a channel's other metadata, such as how a series
 is sampled, is not carried over), messages interleaved in time blocks of :data:`BLOCK_NS`. Each
 log is read whole first (about 28 MB of values for 300 s of a simulate log), and checked as
-every railride reader checks a log: a damaged one is refused. Each log's metadata records and attachments are copied under ``NAME/``, and a
-``railride.merge`` record names the runs and their files.
+every railride reader checks a log: a damaged one is refused. Each log's metadata records and
+attachments are copied under ``NAME/``, and a ``railride.merge`` record names the runs and
+their files.
 
 Why: Foxglove and Lichtblick open several files together but merge topics of the same name
 into one series, so two runs of railride, whose topics are the same, cannot be told apart
