@@ -7,17 +7,22 @@ import datetime
 import math
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
 from railride.carbody import CARBODY_OPTIONS, check_carbody_value
 from railride.errors import UserError
+from railride.interrupts import SignalStop, stop_on_signals
 from railride.track import PROFILE_TOPIC, check_spectrum_flags
 from railride_model.parameters import MAX_BENDING_FREQUENCY_HZ, as_typed
 from railride_model.simulation import MAX_TRACK_A
 from railride_model.track import SPECTRA, TRACK_QUALITY_A, Spectrum, make_spectrum
 
+if TYPE_CHECKING:
+    from railride.log.live import LiveServer
 
 #: most values a range may give: more is a typo (a step of 1e-9), not a grid [-]
 MAX_RANGE_VALUES = 1_000_000
@@ -202,3 +207,56 @@ def bending_frequencies(args: argparse.Namespace) -> tuple[float | None, ...]:
         return (None,)
     values = parse_range(args.bending_frequency_hz, "--bending-frequency-hz", "Hz")
     return tuple(check_carbody_value("bending_frequency_hz", as_typed(v)) for v in values)
+
+
+# -- watching a run live: --live and its options (simulate, cosim) ----------------------------
+
+LIVE_OPTIONS = ("--live-port", "--live-host", "--realtime-factor")
+
+
+def add_live_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--live`` and its options (railride.log.live)."""
+    from railride.log.live import DEFAULT_HOST, DEFAULT_PORT
+
+    group = parser.add_argument_group("watching the run live")
+    group.add_argument("--live", action="store_true",
+                       help="serve the run over the Foxglove WebSocket protocol while it logs, "
+                            "paced at --realtime-factor (connect Foxglove or Lichtblick to "
+                            f"ws://{DEFAULT_HOST}:{DEFAULT_PORT})")
+    group.add_argument("--live-port", type=int, metavar="PORT",
+                       help=f"TCP port of --live (default {DEFAULT_PORT}; 0: any free port)")
+    group.add_argument("--live-host", metavar="HOST",
+                       help=f"address --live listens on (default {DEFAULT_HOST}, this machine "
+                            "only; the stream is unauthenticated)")
+    group.add_argument("--realtime-factor", type=float, metavar="X",
+                       help="pace of --live: simulated seconds per wall second (default 1, real "
+                            "time; inf: as fast as the run goes) [s/s]")
+
+
+@contextmanager
+def live_run(args: argparse.Namespace,
+             prog: str) -> Iterator[tuple[SignalStop | None, "LiveServer | None"]]:
+    """``(stop, tap)`` for the run: without ``--live`` ``(None, None)``; with it, SIGINT and
+    SIGTERM set ``stop`` (which also ends the pacing) and ``tap`` is the started
+    :class:`~railride.log.live.LiveServer`, stopped when the block ends. A port in use is a
+    UserError naming host:port, raised before the run (and its log) starts."""
+    if not args.live:
+        given = [flag for flag in LIVE_OPTIONS
+                 if getattr(args, flag[2:].replace("-", "_")) is not None]
+        if given:
+            raise UserError(f"{', '.join(given)} only apply with --live")
+        yield None, None
+        return
+    from railride.log.live import (DEFAULT_HOST, DEFAULT_PORT, LiveServer, check_port,
+                                   check_realtime_factor, is_loopback)
+
+    host = DEFAULT_HOST if args.live_host is None else args.live_host
+    port = check_port(DEFAULT_PORT if args.live_port is None else args.live_port)
+    factor = check_realtime_factor(1.0 if args.realtime_factor is None else args.realtime_factor)
+    with stop_on_signals() as stop, LiveServer(host, port, factor, stop=stop) as server:
+        if not is_loopback(host):
+            print(f"{prog}: warning: --live-host {host} serves the run to every machine that "
+                  f"reaches it; the stream is unauthenticated", file=sys.stderr)
+        print(f"{prog}: serving the run live on {server.url} at {factor:g} x real time",
+              file=sys.stderr, flush=True)
+        yield stop, server

@@ -10,7 +10,8 @@ does on a simulate log. --duration-s and --step-s default to the SSP's default e
 (stop time, osp:FixedStepAlgorithm baseStepSize), else 300 s and 2 ms. --set COMPONENT.VARIABLE=VALUE
 overrides a parameter binding. Like simulate: the SSP and its FMUs are checked before the log
 exists (exit 2 naming the element), an FMU error ends the run with a finished log and the
-FMU's message (exit 1), Ctrl-C or SIGTERM after the current step (exit 130).
+FMU's message (exit 1), Ctrl-C or SIGTERM after the current step (exit 130). --live serves the
+run over the Foxglove WebSocket protocol as it logs, as simulate --live does.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from railride.cli.args import parse_settings
+from railride.cli.args import add_live_arguments, live_run, parse_settings
 from railride.errors import UserError
 from railride.files import file_argument
 
@@ -40,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="set a parameter of a component (repeatable), e.g. --set "
                              "controller.skyhook.gain=20000")
     parser.add_argument("--quiet", action="store_true", help="no summary")
+    add_live_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,9 +56,10 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
 
     settings = parse_settings(args.settings, "COMPONENT.VARIABLE=VALUE")
-    outcome = cosimulate(args.ssp, args.out, duration_s=args.duration_s, step_s=args.step_s,
-                         settings=settings, on_log=print_warning,
-                         command=shlex.join(["railride", *sys.argv[1:]]))
+    with live_run(args, "railride cosim") as (stop, live):
+        outcome = cosimulate(args.ssp, args.out, duration_s=args.duration_s, step_s=args.step_s,
+                             settings=settings, on_log=print_warning, stop=stop, tap=live,
+                             command=shlex.join(["railride", *sys.argv[1:]]))
     where = f"log finished at t = {outcome.end_time_s:g} s: {outcome.out}"
     if outcome.error is not None:
         print(f"railride cosim: FMU error: {outcome.error}; {where}", file=sys.stderr)

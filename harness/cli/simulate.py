@@ -6,7 +6,9 @@ duration. Without --fmu the default FMU is used, built first when it is missing 
 fmu_src/. Parameters are checked before the run: an unknown --set name is refused naming the
 nearest parameters, an invalid value naming the constraint.
 
-Ctrl-C or SIGTERM stops the run after the current step and finishes the log (exit 130). An FMU
+Ctrl-C or SIGTERM stops the run after the current step and finishes the log (exit 130).
+--live serves the run over the Foxglove WebSocket protocol as it logs, paced at
+--realtime-factor (railride.log.live). An FMU
 error prints the FMU's own message and finishes the log with a "railride.stop" record that
 says when and why the run stopped (exit 1).
 """
@@ -20,10 +22,12 @@ from pathlib import Path
 
 from railride.cli.args import (
     add_carbody_arguments,
+    add_live_arguments,
     add_profile_arguments,
     add_spectrum_arguments,
     add_track_arguments,
     carbody_values,
+    live_run,
     parse_settings,
     parse_start_time,
     track_profile,
@@ -65,6 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "offset (e.g. 2024-05-03T10:00:00Z) or now, so that Foxglove shows "
                              "the run at that date (default: log time = simulation time, from 0)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    add_live_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -90,8 +95,9 @@ def run(args: argparse.Namespace) -> int:
         if message.label == "warning":
             print(f"railride simulate: FMU warning: {message.message}", file=sys.stderr)
 
-    outcome = simulate(config, progress=show_progress,
-                       command=shlex.join(["railride", *sys.argv[1:]]), on_log=print_warning)
+    with live_run(args, "railride simulate") as (stop, live):
+        outcome = simulate(config, stop=stop, tap=live, progress=show_progress,
+                           command=shlex.join(["railride", *sys.argv[1:]]), on_log=print_warning)
     where = f"log finished at t = {outcome.end_time_s:g} s: {outcome.out}"
     if outcome.error is not None:
         print(f"railride simulate: FMU error: {outcome.error.brief}; {where}", file=sys.stderr)

@@ -53,7 +53,7 @@ from railride.fmi.simulate import (EXIT_FMU_ERROR, EXIT_INTERRUPTED, EXIT_OK, _v
 from railride.fmi.ssp import SspSystem, read_ssp
 from railride.interrupts import stop_on_signals
 from railride.limits import check_disk_space
-from railride.log.writer import (RIDE_TOPICS, LogTopic, RideLogWriter, float64_topic,
+from railride.log.writer import (RIDE_TOPICS, LogTap, LogTopic, RideLogWriter, float64_topic,
                                  output_names, ros2_field_name)
 from railride_model.interface import simulator_from_values
 
@@ -198,7 +198,8 @@ def _topics(members: list[_Member]) -> tuple[tuple[LogTopic, ...], list[tuple[in
 def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = None,
                step_s: float | None = None, settings: Mapping[str, str] = {},
                stop: threading.Event | None = None, command: str = "",
-               on_log: Callable[[str, LogMessage], None] | None = None) -> CosimOutcome:
+               on_log: Callable[[str, LogMessage], None] | None = None,
+               tap: LogTap | None = None) -> CosimOutcome:
     """Run the SSP's system from its start time for ``duration_s`` at the fixed step
     ``step_s`` [s], every step into the MCAP log ``out``.
 
@@ -206,7 +207,8 @@ def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = N
     UserError before the log exists. Once it exists the log is always finished: an FMU error
     ends the run with a ``railride.stop`` record giving the component, the FMU's messages and
     the time; a set ``stop`` event (SIGINT/SIGTERM when ``stop`` is None) after the current
-    step. ``on_log(component, message)`` sees every message of every FMU as it comes.
+    step. ``on_log(component, message)`` sees every message of every FMU as it comes; ``tap``
+    every channel and message of the log as it is written (``--live``).
     """
     started = time.monotonic()
     system = read_ssp(ssp)
@@ -252,7 +254,7 @@ def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = N
         order = list(members.values())
         topics, columns = _topics(order)
         out.parent.mkdir(parents=True, exist_ok=True)
-        log = RideLogWriter(out, h, topics=topics)
+        log = RideLogWriter(out, h, topics=topics, tap=tap)
         master = _Master(system, order, h, t0)
         try:
             log.start()

@@ -33,7 +33,7 @@ from railride.fmi.runner import FmuError, FmuRunner, LogMessage, format_value
 from railride.interrupts import stop_on_signals
 from railride.track import check_spectrum_flags
 from railride.track.profile import INPUT_NAMES, AxleInputs, Profile
-from railride.log.writer import RIDE_TOPICS, RideLogWriter, output_names
+from railride.log.writer import RIDE_TOPICS, LogTap, RideLogWriter, output_names
 from railride_model.interface import (
     VEHICLE_VARIABLES,
     simulator_from_values,
@@ -391,7 +391,7 @@ def _run_metadata(config: SimulationConfig, runner: FmuRunner, values: Mapping[s
 def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
              progress: bool = False, command: str = "",
              on_log: Callable[[LogMessage], None] | None = None,
-             runner: FmuRunner | None = None) -> SimulationOutcome:
+             runner: FmuRunner | None = None, tap: LogTap | None = None) -> SimulationOutcome:
     """Run the FMU as configured, streaming every step into ``config.out``.
 
     User errors (bad values, unknown names, an output path that is an input or cannot be
@@ -407,6 +407,9 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
     ``runner`` is an open :class:`FmuRunner` to run instead of opening ``config.fmu``: a sweep
     instantiates once and resets between points. It must record :func:`output_names`; it is
     left open, and ``on_log`` is then the runner's own.
+
+    ``tap`` sees every channel and message of the log as it is written (``--live``:
+    :class:`railride.log.live.LiveServer`).
     """
     started = time.monotonic()
     _check_run(config)
@@ -420,7 +423,7 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
             config, inputs = _profile_inputs(config, values)
             config.out.parent.mkdir(parents=True, exist_ok=True)
             log = RideLogWriter(config.out, config.step_size_s,
-                                start_time_ns=config.start_time_ns)
+                                start_time_ns=config.start_time_ns, tap=tap)
             try:
                 log.start()
                 with _progress_bar(progress, config) as advance:

@@ -32,6 +32,12 @@ cost the file either: :meth:`RideLogWriter.finish_after_error` cuts it back to t
 that reached the operating system, adds a record saying why it ends there and writes the
 summary, dropping the latest chunks when even that does not fit.
 
+A tap (:class:`LogTap`, given to the writer) sees everything the log gets as it gets it: each
+topic when its channel is written, each block of messages as it is appended, with their log
+times and their CDR payloads, the bytes of the Message records; ``--live`` serves a run over the
+Foxglove WebSocket protocol that way (:mod:`railride.log.live`). Without a tap the writer does
+nothing more than one ``is None`` test per block.
+
 One writer per file: since a log is written in place (which is what keeps a killed run's
 chunks), :meth:`RideLogWriter.start` first takes an exclusive ``flock`` on it
 (:func:`railride.files.lock_output`) and holds it until the log is finished. A second writer
@@ -54,7 +60,7 @@ from fractions import Fraction
 from functools import lru_cache
 from os import PathLike
 from pathlib import Path
-from typing import BinaryIO, Callable, Iterable, Iterator, Mapping, Sequence
+from typing import BinaryIO, Callable, Iterable, Iterator, Mapping, Protocol, Sequence
 
 import numpy as np
 import zstandard
@@ -261,6 +267,14 @@ class _Group:
             column += width
         return records.tobytes()
 
+    def payloads(self, data: bytes) -> list[np.ndarray]:
+        """The CDR payloads of ``data`` (rows of :meth:`records`), per topic: (rows, bytes)
+        uint8 views, row i the message of sample i."""
+        rows = np.frombuffer(data, np.uint8).reshape(-1, self.dtype.itemsize)
+        start = 1 + 8 + _MESSAGE_FIXED  # opcode, record length, then the fixed fields
+        return [rows[:, offset + start:offset + start + len(_CDR_LE_HEADER) + 8 * width]
+                for offset, width in zip(self.record_offsets, self.widths)]
+
 
 @dataclass(frozen=True)
 class _Part:
@@ -302,6 +316,22 @@ def _check_times(times: np.ndarray, count: int, after: int | None) -> np.ndarray
     return times.astype(np.uint64)
 
 
+class LogTap(Protocol):
+    """An observer of a log as it is written (see the module docstring), e.g. a live server."""
+
+    def add_topics(self, topics: Sequence[LogTopic]) -> None:
+        """Topics whose schemas and channels were just written."""
+
+    def append(self, topics: Sequence[LogTopic], times_ns: np.ndarray,
+               payloads: Sequence[np.ndarray]) -> None:
+        """Rows just appended: their log times (rows,) uint64 [ns] and, per topic, the CDR
+        payloads of its messages (rows, bytes) uint8, valid during the call."""
+
+    def finish(self, log: "RideLogWriter") -> None:
+        """Called as the log is finished, before its last chunk and summary; may add metadata
+        (called again if finishing is retried after a write error)."""
+
+
 class RideLogWriter:
     """Streams float64 topics to an MCAP file, block by block: ride simulations, converted
     measurements and ride-index annotations alike.
@@ -335,13 +365,16 @@ class RideLogWriter:
         the last flush: the most a killed writer loses, plus one block of the caller [s].
     compression_level
         zstd level of the chunks; 1 keeps compression a small share of the cost per sample.
+    tap
+        A :class:`LogTap` that sees every channel and message as it is written.
     """
 
     def __init__(self, path: str | PathLike, step_size_s: float | None, *,
                  topics: Sequence[LogTopic] = RIDE_TOPICS,
                  series: Sequence[LogTopic | Sequence[LogTopic]] = (),
                  start_time_ns: int = 0, chunk_size: int = 1 << 20,
-                 flush_interval_s: float = 0.8, compression_level: int = 1):
+                 flush_interval_s: float = 0.8, compression_level: int = 1,
+                 tap: LogTap | None = None):
         if step_size_s is not None and not step_size_s > 0:
             raise ValueError(f"step size must be positive [s]; got {step_size_s}")
         if not 0 <= int(start_time_ns) < 2**63:
@@ -371,6 +404,7 @@ class RideLogWriter:
         self._checkpoints: list[_Checkpoint] = []
         self._last_flush = time.monotonic()
         self._finished = False
+        self._tap = tap
         for group in series:
             self.add_series(group)
 
@@ -415,6 +449,8 @@ class RideLogWriter:
             self._schemas.append(schema)
             self._channels.append(channel)
         self._write(records.end())
+        if self._tap is not None:
+            self._tap.add_topics(group.topics)
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -508,6 +544,8 @@ class RideLogWriter:
 
     def _append(self, group: _Group, times: np.ndarray, values: np.ndarray) -> None:
         data = group.records(group.rows, times, values)
+        if self._tap is not None:
+            self._tap.append(group.topics, times, group.payloads(data))
         group.rows += len(times)
         group.last_time = int(times[-1])
         self._chunk.parts.append(_Part(group, times, data))
@@ -526,6 +564,8 @@ class RideLogWriter:
         """Close the last chunk, write the summary section and the footer, close the file."""
         if self._finished:
             return
+        if self._tap is not None:
+            self._tap.finish(self)
         self._flush_chunk()
         records = RecordBuilder()
         DataEnd(data_section_crc=self._crc).write(records)

@@ -1,0 +1,227 @@
+"""Serve a log live over the Foxglove WebSocket protocol while it is written (``--live``).
+
+:class:`LiveServer` is a :class:`~railride.log.writer.LogTap`: given to the
+:class:`~railride.log.writer.RideLogWriter` of a run, it advertises every topic of the log as its
+channel is written (the log's ``ros2msg`` schema, CDR encoding and channel metadata) and
+publishes every message as it is appended, in the same bytes, with the log time as the
+message's log time. Topics added during the run (the comfort channels of a simulate log) are
+advertised and published the same way. The server is foxglove-sdk's (``foxglove.start_server``,
+a Rust server on its own threads), which speaks the protocol's current subprotocol
+``foxglove.sdk.v1``.
+
+Pacing: the tap publishes a row of messages when its log time is due, ``(t - t_first) /
+realtime_factor`` of wall time after the first one, and sleeps until then in the writer's
+thread, which is the simulation's: a run with ``--realtime-factor 1`` takes as long as it
+simulates. Rows whose time has passed (a series stamped behind the samples) go out at once; a
+set ``stop`` event (Ctrl-C) ends the pacing, so an interrupt is honoured after the current
+step as without ``--live``.
+
+Clients: one that connects late gets the run from then on. Publishing never waits for a
+client: foxglove-sdk queues at most ``backlog`` messages per client and, when the queue is
+full, drops that client's oldest message (other clients are not affected). foxglove-sdk 0.30
+neither reports these drops nor counts them where a caller can read them (it logs "outbox for
+client ... full" at most every 30 s through the Rust log), so the ``railride.live`` record this
+tap adds at the end of the log gives, per client, the messages offered to it (published on the
+topics it subscribed to, while subscribed) and says that the drops are not reported.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+import threading
+import time
+from importlib.metadata import version
+from typing import Sequence
+
+import numpy as np
+
+from railride.errors import UserError
+from railride.log.writer import LogTopic, RideLogWriter
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8765
+#: messages queued per client before its oldest is dropped (foxglove-sdk's default) [-]
+BACKLOG_MESSAGES = 1024
+#: what the record says of drops (foxglove-sdk does not expose them)
+DROPS_NOT_REPORTED = ("not reported by foxglove-sdk {version}: a client whose queue of {backlog} messages "
+                      "is full loses its oldest queued message; offered minus received is what "
+                      "a client lost")
+
+
+def check_realtime_factor(value: float) -> float:
+    """``--realtime-factor``: simulated seconds per wall second, > 0; ``inf`` for unpaced."""
+    if not (value > 0 and not math.isnan(value)):
+        raise UserError(f"--realtime-factor must be > 0 simulated seconds per wall second [s/s] "
+                        f"(inf: unpaced); got {value:g}")
+    return float(value)
+
+
+def check_port(port: int) -> int:
+    """``--live-port``: a TCP port 1-65535, or 0 for any free one."""
+    if not 0 <= port <= 65535:
+        raise UserError(f"--live-port must be a TCP port from 1 to 65535 (0: any free port) [-]; "
+                        f"got {port}")
+    return port
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` only serves this machine (localhost, 127.0.0.0/8, ::1)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class _Clients:
+    """foxglove-sdk's server listener: which client subscribed to which channel (called on the
+    server's threads)."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.subscribed: dict[int, set[int]] = {}  # client id -> channel ids, now
+        self.seen: dict[int, int] = {}  # client id -> topics it ever subscribed to
+
+    def on_subscribe(self, client, channel) -> None:
+        with self.lock:
+            channels = self.subscribed.setdefault(client.id, set())
+            channels.add(channel.id)
+            self.seen[client.id] = self.seen.get(client.id, 0) + 1
+
+    def on_unsubscribe(self, client, channel) -> None:
+        with self.lock:
+            self.subscribed.get(client.id, set()).discard(channel.id)
+
+
+class LiveServer:
+    """A Foxglove WebSocket server that publishes a log as it is written, paced.
+
+    Parameters
+    ----------
+    host, port
+        Where to listen; port 0 picks a free port (:attr:`port` says which).
+    realtime_factor
+        Simulated seconds per wall second; ``math.inf`` publishes unpaced [s/s].
+    stop
+        An event (Ctrl-C's, :func:`railride.interrupts.stop_on_signals`) that ends the pacing.
+    backlog
+        Messages queued per client before its oldest is dropped [-].
+    """
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+                 realtime_factor: float = 1.0, *, stop: threading.Event | None = None,
+                 backlog: int = BACKLOG_MESSAGES):
+        self.host, self.requested_port = host, check_port(port)
+        self.realtime_factor = check_realtime_factor(realtime_factor)
+        self.backlog = int(backlog)
+        self._stop = stop if stop is not None else threading.Event()
+        self._clients = _Clients()
+        self._server = None
+        self._context = None
+        self._channels: dict[str, object] = {}  # topic -> foxglove channel
+        self._ids: dict[str, int] = {}  # topic -> channel id
+        self._offered: dict[int, int] = {}  # client id -> messages offered to it
+        self._origin: tuple[int, float] | None = None  # (log time [ns], wall time [s])
+        self.published = 0
+
+    @property
+    def port(self) -> int:
+        """The port listened on."""
+        return self._server.port if self._server is not None else self.requested_port
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"ws://{host}:{self.port}"
+
+    def start(self) -> "LiveServer":
+        """Listen; UserError naming host:port when it cannot (the port is in use)."""
+        import foxglove
+
+        self._context = foxglove.Context()
+        try:
+            self._server = foxglove.start_server(
+                name="railride", host=self.host, port=self.requested_port,
+                context=self._context, server_listener=self._clients,
+                message_backlog_size=self.backlog)
+        except RuntimeError as exc:
+            reason = str(exc).removeprefix("FoxgloveError: ")
+            raise UserError(f"--live cannot serve on {self.host}:{self.requested_port}: "
+                            f"{reason}") from None
+        return self
+
+    def close(self) -> None:
+        """Stop the server: clients are disconnected and the port is free again."""
+        if self._server is not None:
+            self._server.stop()
+            self._server = None
+
+    def __enter__(self) -> "LiveServer":
+        return self.start()
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    # -- the tap -----------------------------------------------------------------------------
+
+    def add_topics(self, topics: Sequence[LogTopic]) -> None:
+        import foxglove
+
+        for topic in topics:
+            schema = foxglove.Schema(name=topic.schema_name, encoding="ros2msg",
+                                     data=topic.schema_text.encode())
+            channel = foxglove.Channel(topic.name, schema=schema, message_encoding="cdr",
+                                       context=self._context, metadata=topic.channel_metadata)
+            self._channels[topic.name] = channel
+            self._ids[topic.name] = channel.id()
+
+    def append(self, topics: Sequence[LogTopic], times_ns: np.ndarray,
+               payloads: Sequence[np.ndarray]) -> None:
+        if self._server is None or not len(times_ns):
+            return
+        self._count_offered([self._ids[t.name] for t in topics], len(times_ns))
+        logs = [self._channels[t.name].base.log for t in topics]
+        times = times_ns.tolist()
+        if self._origin is None:
+            self._origin = (times[0], time.monotonic())
+        first_ns, first_wall = self._origin
+        paced = math.isfinite(self.realtime_factor)
+        scale = 1e-9 / self.realtime_factor
+        for i, t in enumerate(times):
+            if paced and not self._stop.is_set():
+                delay = first_wall + (t - first_ns) * scale - time.monotonic()
+                if delay > 0:
+                    self._stop.wait(delay)
+            for log, payload in zip(logs, payloads):
+                log(payload[i].tobytes(), t)
+        self.published += len(times) * len(topics)
+
+    def _count_offered(self, channel_ids: list[int], rows: int) -> None:
+        with self._clients.lock:
+            for client, subscribed in self._clients.subscribed.items():
+                n = sum(1 for c in channel_ids if c in subscribed)
+                if n:
+                    self._offered[client] = self._offered.get(client, 0) + n * rows
+
+    def finish(self, log: RideLogWriter) -> None:
+        log.add_metadata("railride.live", self.record())
+
+    def record(self) -> dict[str, str]:
+        """The ``railride.live`` metadata: where it served, how paced, to whom, what."""
+        with self._clients.lock:
+            seen = dict(self._clients.seen)
+        record = {
+            "url": self.url, "host": self.host, "port": str(self.port),
+            "realtime_factor": repr(self.realtime_factor),
+            "backlog_messages": str(self.backlog),
+            "messages_published": str(self.published),
+            "clients": str(len(seen)),
+            "dropped": DROPS_NOT_REPORTED.format(version=version("foxglove-sdk"),
+                                                 backlog=self.backlog),
+        }
+        for client, topics in sorted(seen.items()):
+            record[f"client.{client}.topics"] = str(topics)
+            record[f"client.{client}.offered"] = str(self._offered.get(client, 0))
+        return record
