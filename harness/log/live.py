@@ -41,8 +41,10 @@ from railride.log.writer import LogTopic, RideLogWriter
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
-#: messages queued per client before its oldest is dropped (foxglove-sdk's default) [-]
-BACKLOG_MESSAGES = 1024
+#: messages queued per client before its oldest is dropped [-]: about 4.7 s of a simulate log at
+#: real time (500 Hz, 7 topics), so that a client's pause (a browser's garbage collection, a
+#: busy machine) costs no data; foxglove-sdk's default, 1024, is 0.3 s of it
+BACKLOG_MESSAGES = 16384
 #: what the record says of drops (foxglove-sdk does not expose them)
 DROPS_NOT_REPORTED = ("not reported by foxglove-sdk {version}: a client whose queue of {backlog} messages "
                       "is full loses its oldest queued message; offered minus received is what "
