@@ -3,7 +3,7 @@
 A WebSocket client (``websockets``, speaking the protocol's JSON advertise/subscribe and binary
 Message Data frames) watches runs of the scripted stub FMU: it receives every topic's messages
 in order, with the log's schemas, log times and payloads; a client that never reads does not
-hold the run up and loses messages alone; the log is the plain run's; the port is free again
+hold the run up (nor the command's exit) and loses messages; the log is the plain run's; the port is free again
 after the run and after SIGINT; a port in use is one line and exit 2.
 """
 
@@ -145,14 +145,14 @@ def test_client_receives_every_topic_in_order_as_logged(stub, tmp_path):
     assert first < 2e9  # it connected within the first half of the run (2 s of 4) [ns]
 
 
-def test_slow_client_neither_blocks_the_run_nor_other_clients(stub, tmp_path):
+def test_slow_client_does_not_hold_up_the_run_and_loses_messages(stub, tmp_path):
     out = tmp_path / "slow.mcap"
     # 60 s at 500 Hz unpaced: 210 000 messages, far more than the client's queue (16384) and
     # the socket buffers between the server and a client that never reads (a few MB)
     process, port = spawn("simulate", "--fmu", stub, "--out", out, "--duration-s", 60,
                           "--realtime-factor", "inf", "--quiet")
     slow = slow_client(port, len(RIDE_TOPICS))
-    finished(process)  # completes although the slow client never reads (else: a timeout)
+    finished(process)  # completes and exits although the slow client never reads
     live = read_log(out).metadata["railride.live"]
     published = int(live["messages_published"])
     assert published == 30_001 * len(RIDE_TOPICS)

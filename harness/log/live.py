@@ -45,6 +45,8 @@ DEFAULT_PORT = 8765
 #: real time (500 Hz, 7 topics), so that a client's pause (a browser's garbage collection, a
 #: busy machine) costs no data; foxglove-sdk's default, 1024, is 0.3 s of it
 BACKLOG_MESSAGES = 16384
+#: longest wait for clients to be disconnected at the end [s]
+CLOSE_WAIT_S = 1.0
 #: what the record says of drops (foxglove-sdk does not expose them)
 DROPS_NOT_REPORTED = ("not reported by foxglove-sdk {version}: a client whose queue of {backlog} messages "
                       "is full loses its oldest queued message; offered minus received is what "
@@ -155,9 +157,17 @@ class LiveServer:
         return self
 
     def close(self) -> None:
-        """Stop the server: clients are disconnected and the port is free again."""
+        """Stop the server: the port is free again and clients are disconnected.
+
+        foxglove-sdk's ``stop`` closes the listening socket at once but then waits for every
+        client to take its close frame, behind its queue, which a client that reads nothing
+        never does: it is waited for :data:`CLOSE_WAIT_S` at most, in a thread of its own, and
+        such a connection is left to end with the process."""
         if self._server is not None:
-            self._server.stop()
+            stopping = threading.Thread(target=self._server.stop, name="railride-live-stop",
+                                        daemon=True)
+            stopping.start()
+            stopping.join(CLOSE_WAIT_S)
             self._server = None
 
     def __enter__(self) -> "LiveServer":
