@@ -1,0 +1,116 @@
+"""Benchmark: what a ``--live`` client receives, and what ``--live`` costs a run.
+
+1. The rate: ``railride simulate --live`` of the RailVehicle FMU (the default one, built when
+   missing) for ``--rate-s`` simulated seconds at ``--realtime-factor 1`` and 500 Hz, watched by
+   one WebSocket client subscribed to every topic; prints the messages and the bytes (WebSocket
+   frames: opcode, subscription id, log time, CDR payload) it received per wall second over the
+   span from its first message to its last.
+2. The cost: the same simulation for ``--cost-s`` simulated seconds, without ``--live`` and with
+   ``--live --realtime-factor inf`` (unpaced, no client; then with one client), each
+   ``--repeat`` times alternately; prints the medians of the run's own wall time (its "in X s"
+   summary, which leaves out start-up and the FMU's build).
+
+    python tests/benchmarks/bench_live.py [--rate-s 20] [--cost-s 60] [--repeat 3] [--fmu PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+
+def start(fmu, out, duration_s, *live):
+    argv = [sys.executable, "-m", "railride", "simulate", "--out", str(out), "--duration-s",
+            str(duration_s), *(["--fmu", str(fmu)] if fmu else []), *live]
+    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = None
+    if live:
+        line = process.stderr.readline()
+        port = int(re.search(r"ws://127\.0\.0\.1:(\d+) ", line).group(1))
+    return process, port
+
+
+def wall_s(process) -> float:
+    out, err = process.communicate()
+    if process.returncode:
+        raise SystemExit(err)
+    return float(re.search(r" in ([0-9.]+) s \(", out).group(1))
+
+
+class Counter(threading.Thread):
+    def __init__(self, port):
+        super().__init__(daemon=True)
+        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                          max_queue=None)
+        self.messages = self.bytes = 0
+        self.first = self.last = None
+        self.start()
+
+    def run(self):
+        try:
+            while True:
+                frame = self.ws.recv()
+                if isinstance(frame, str):
+                    op = json.loads(frame)
+                    if op["op"] == "advertise":
+                        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": c["id"], "channelId": c["id"]} for c in op["channels"]]}))
+                    continue
+                now = time.monotonic()
+                self.first = self.first or now
+                self.last = now
+                self.messages += 1
+                self.bytes += len(frame)
+        except ConnectionClosed:
+            pass
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rate-s", type=float, default=20.0)
+    parser.add_argument("--cost-s", type=float, default=60.0)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--fmu", type=Path)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as scratch:
+        out = Path(scratch) / "run.mcap"
+        process, port = start(args.fmu, out, args.rate_s, "--live", "--live-port", "0",
+                              "--quiet")
+        client = Counter(port)
+        process.communicate()
+        client.join(30)
+        span = client.last - client.first
+        print(f"rate at 1 x real time, 500 Hz, {args.rate_s:g} s: {client.messages} messages in "
+              f"{span:.2f} s: {client.messages / span:,.0f} messages/s, "
+              f"{client.bytes / span / 1e6:.3f} MB/s")
+
+        times: dict[str, list[float]] = {"plain": [], "live, no client": [],
+                                         "live, one client": []}
+        for _ in range(args.repeat):
+            times["plain"].append(wall_s(start(args.fmu, out, args.cost_s)[0]))
+            live = ("--live", "--live-port", "0", "--realtime-factor", "inf")
+            times["live, no client"].append(wall_s(start(args.fmu, out, args.cost_s, *live)[0]))
+            process, port = start(args.fmu, out, args.cost_s, *live)
+            client = Counter(port)
+            times["live, one client"].append(wall_s(process))
+            client.join(30)
+        plain = statistics.median(times["plain"])
+        for name, values in times.items():
+            median = statistics.median(values)
+            print(f"{args.cost_s:g} s at 500 Hz, {name}: {median:.2f} s "
+                  f"({median / plain:.2f} x plain; runs {', '.join(f'{v:.2f}' for v in values)})")
+
+
+if __name__ == "__main__":
+    main()
