@@ -154,10 +154,9 @@ def test_slow_client_does_not_hold_up_the_run_and_loses_messages(stub, tmp_path)
     slow = slow_client(port, len(RIDE_TOPICS))
     finished(process)  # completes and exits although the slow client never reads
     live = read_log(out).metadata["railride.live"]
-    published = int(live["messages_published"])
-    assert published == 30_001 * len(RIDE_TOPICS)
+    published = int(live["messages_published"])  # while a client was subscribed
     offered = [int(v) for k, v in live.items() if k.endswith(".offered")]
-    assert len(offered) == 1 and offered[0] > 0
+    assert len(offered) == 1 and 0 < offered[0] <= published <= 30_001 * len(RIDE_TOPICS)
     frames = 0
     try:
         while True:  # what reached it, until the server's close
@@ -296,3 +295,21 @@ def test_tap_sees_every_channel_and_message_the_log_gets(tmp_path):
                     for t, data in rows)
     assert sorted(tap.messages) == in_log
     assert read_log(path).metadata["tap"] == {"messages": str(len(in_log))}
+
+
+def test_cosim_live_serves_every_component_topic_as_logged(built_fmu, skyhook_fmu, tmp_path):
+    ssp = tmp_path / "skyhook.ssp"
+    assert main(["build-ssp", "--out", str(ssp), "--fmu", str(built_fmu), "--skyhook-fmu",
+                 str(skyhook_fmu), "--skyhook-gain-ns-m", "20000", "--seed", "3"]) == 0
+    out = tmp_path / "active.mcap"
+    # 2 s at 2 ms and 4 x real time: 0.5 s of wall time
+    process, port = spawn("cosim", ssp, "--out", out, "--duration-s", 2, "--realtime-factor", 4,
+                          "--quiet")
+    client = Client(f"ws://127.0.0.1:{port}")
+    finished(process)
+    client.join(timeout=30)
+    messages, _ = logged(out)
+    assert set(client.messages) == set(messages) > {t.name for t in RIDE_TOPICS}
+    for topic, received in client.messages.items():
+        assert received, topic
+        assert received == messages[topic][messages[topic].index(received[0]):], topic

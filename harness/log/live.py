@@ -194,7 +194,9 @@ class LiveServer:
         if self._server is None or not len(times_ns):
             return
         self._count_offered([self._ids[t.name] for t in topics], len(times_ns))
-        logs = [self._channels[t.name].base.log for t in topics]
+        # only the channels a client subscribed to: without one, pacing is all the tap does
+        channels = [self._channels[t.name].base for t in topics]
+        sinks = [(c.log, p) for c, p in zip(channels, payloads) if c.has_sinks()]
         times = times_ns.tolist()
         if self._origin is None:
             self._origin = (times[0], time.monotonic())
@@ -206,9 +208,9 @@ class LiveServer:
                 delay = first_wall + (t - first_ns) * scale - time.monotonic()
                 if delay > 0:
                     self._stop.wait(delay)
-            for log, payload in zip(logs, payloads):
+            for log, payload in sinks:
                 log(payload[i].tobytes(), t)
-        self.published += len(times) * len(topics)
+        self.published += len(times) * len(sinks)
 
     def _count_offered(self, channel_ids: list[int], rows: int) -> None:
         with self._clients.lock:
@@ -228,7 +230,7 @@ class LiveServer:
             "url": self.url, "host": self.host, "port": str(self.port),
             "realtime_factor": repr(self.realtime_factor),
             "backlog_messages": str(self.backlog),
-            "messages_published": str(self.published),
+            "messages_published": str(self.published),  # to at least one client
             "clients": str(len(seen)),
             "dropped": DROPS_NOT_REPORTED.format(version=version("foxglove-sdk"),
                                                  backlog=self.backlog),

@@ -9,6 +9,9 @@
    ``--live --realtime-factor inf`` (unpaced, no client; then with one client), each
    ``--repeat`` times alternately; prints the medians of the run's own wall time (its "in X s"
    summary, which leaves out start-up and the FMU's build).
+3. The tap alone, in this process: RideLogWriter.write_samples of 30 001 samples of the seven
+   topics in blocks of 256, without a tap, with a LiveServer unpaced and no client, and with one
+   client subscribed to every topic; medians of ``--repeat`` runs, per sample.
 
     python tests/benchmarks/bench_live.py [--rate-s 20] [--cost-s 60] [--repeat 3] [--fmu PATH]
 """
@@ -23,8 +26,11 @@ import subprocess
 import sys
 import tempfile
 import threading
+import math
 import time
 from pathlib import Path
+
+import numpy as np
 
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
@@ -76,6 +82,36 @@ class Counter(threading.Thread):
             pass
 
 
+def tap_cost(path: Path, repeat: int) -> None:
+    from railride.log.live import LiveServer
+    from railride.log.writer import RideLogWriter
+
+    rows = np.random.default_rng(1).standard_normal((30_001, 23))
+
+    def write(live: LiveServer | None, with_client: bool = False) -> float:
+        with RideLogWriter(path, 0.002, tap=live) as log:
+            if with_client:  # connected and subscribed to every topic before the first sample
+                client = Counter(live.port)
+                while not all(c.has_sinks() for c in live._channels.values()):
+                    time.sleep(0.01)
+            started = time.perf_counter()
+            for k in range(0, len(rows), 256):
+                log.write_samples(k, rows[k:k + 256])
+            return time.perf_counter() - started
+
+    times: dict[str, list[float]] = {"no tap": [], "tap, no client": [], "tap, one client": []}
+    for _ in range(repeat):
+        times["no tap"].append(write(None))
+        with LiveServer("127.0.0.1", 0, math.inf) as live:
+            times["tap, no client"].append(write(live))
+        with LiveServer("127.0.0.1", 0, math.inf) as live:
+            times["tap, one client"].append(write(live, with_client=True))
+    for name, values in times.items():
+        median = statistics.median(values)
+        print(f"write_samples, {name}: {median / len(rows) * 1e6:.1f} us per sample "
+              f"(7 messages)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rate-s", type=float, default=20.0)
@@ -110,6 +146,7 @@ def main() -> None:
             median = statistics.median(values)
             print(f"{args.cost_s:g} s at 500 Hz, {name}: {median:.2f} s "
                   f"({median / plain:.2f} x plain; runs {', '.join(f'{v:.2f}' for v in values)})")
+        tap_cost(out, args.repeat)
 
 
 if __name__ == "__main__":
