@@ -16,13 +16,21 @@ simulates. Rows whose time has passed (a series stamped behind the samples) go o
 set ``stop`` event (Ctrl-C) ends the pacing, so an interrupt is honoured after the current
 step as without ``--live``.
 
-Clients: one that connects late gets the run from then on. Publishing never waits for a
-client: foxglove-sdk queues at most ``backlog`` messages per client and, when the queue is
+Clients: one that connects late gets the run from then on; messages go out only on the
+channels some client subscribed to (without a client the tap only paces). Publishing never
+waits for a client: foxglove-sdk queues at most ``backlog`` messages per client and, when the queue is
 full, drops that client's oldest message (other clients are not affected). foxglove-sdk 0.30
 neither reports these drops nor counts them where a caller can read them (it logs "outbox for
 client ... full" at most every 30 s through the Rust log), so the ``railride.live`` record this
 tap adds at the end of the log gives, per client, the messages offered to it (published on the
 topics it subscribed to, while subscribed) and says that the drops are not reported.
+
+Pitfalls of foxglove-sdk 0.30 met here: its ``stop`` waits for every client to take its close
+frame, which one that reads nothing never does (:meth:`LiveServer.close` waits
+:data:`CLOSE_WAIT_S` at most; the listening socket is closed at once); and a client that
+connects while channels are being created can be advertised a channel before the server
+accepts subscriptions to it (the server answers with a status "Unknown channel ID"; subscribing
+again works).
 """
 
 from __future__ import annotations
