@@ -208,17 +208,23 @@ class LiveServer:
         times = times_ns.tolist()
         if self._origin is None:
             self._origin = (times[0], time.monotonic())
-        first_ns, first_wall = self._origin
-        paced = math.isfinite(self.realtime_factor)
-        scale = 1e-9 / self.realtime_factor
+        if not sinks:
+            self._wait_until(times[-1])
+            return
         for i, t in enumerate(times):
-            if paced and not self._stop.is_set():
-                delay = first_wall + (t - first_ns) * scale - time.monotonic()
-                if delay > 0:
-                    self._stop.wait(delay)
+            self._wait_until(t)
             for log, payload in sinks:
                 log(payload[i].tobytes(), t)
         self.published += len(times) * len(sinks)
+
+    def _wait_until(self, log_time_ns: int) -> None:
+        """Sleep until ``log_time_ns`` is due, unless unpaced or stopped."""
+        if math.isfinite(self.realtime_factor) and not self._stop.is_set():
+            first_ns, first_wall = self._origin
+            due = first_wall + (log_time_ns - first_ns) * 1e-9 / self.realtime_factor
+            delay = due - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)
 
     def _count_offered(self, channel_ids: list[int], rows: int) -> None:
         with self._clients.lock:

@@ -10,8 +10,9 @@
    ``--repeat`` times alternately; prints the medians of the run's own wall time (its "in X s"
    summary, which leaves out start-up and the FMU's build).
 3. The tap alone, in this process: RideLogWriter.write_samples of 30 001 samples of the seven
-   topics in blocks of 256, without a tap, with a LiveServer unpaced and no client, and with one
-   client subscribed to every topic; medians of ``--repeat`` runs, per sample.
+   topics in blocks of 256, without a tap and with a LiveServer, unpaced, without a client;
+   medians of ``--repeat`` runs, per sample. (A client in this process would compete for its
+   interpreter lock: the cost with a client is the end-to-end figure of 2.)
 
     python tests/benchmarks/bench_live.py [--rate-s 20] [--cost-s 60] [--repeat 3] [--fmu PATH]
 """
@@ -88,24 +89,18 @@ def tap_cost(path: Path, repeat: int) -> None:
 
     rows = np.random.default_rng(1).standard_normal((30_001, 23))
 
-    def write(live: LiveServer | None, with_client: bool = False) -> float:
+    def write(live: LiveServer | None) -> float:
         with RideLogWriter(path, 0.002, tap=live) as log:
-            if with_client:  # connected and subscribed to every topic before the first sample
-                client = Counter(live.port)
-                while not all(c.has_sinks() for c in live._channels.values()):
-                    time.sleep(0.01)
             started = time.perf_counter()
             for k in range(0, len(rows), 256):
                 log.write_samples(k, rows[k:k + 256])
             return time.perf_counter() - started
 
-    times: dict[str, list[float]] = {"no tap": [], "tap, no client": [], "tap, one client": []}
+    times: dict[str, list[float]] = {"no tap": [], "tap, no client": []}
     for _ in range(repeat):
         times["no tap"].append(write(None))
         with LiveServer("127.0.0.1", 0, math.inf) as live:
             times["tap, no client"].append(write(live))
-        with LiveServer("127.0.0.1", 0, math.inf) as live:
-            times["tap, one client"].append(write(live, with_client=True))
     for name, values in times.items():
         median = statistics.median(values)
         print(f"write_samples, {name}: {median / len(rows) * 1e6:.1f} us per sample "
