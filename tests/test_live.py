@@ -51,25 +51,26 @@ class Client(threading.Thread):
 
     def run(self):
         try:
-            while True:
-                frame = self.ws.recv()
-                if isinstance(frame, str):
-                    op = json.loads(frame)
-                    if op["op"] == "advertise":
-                        for channel in op["channels"]:
-                            self.channels[channel["id"]] = channel
-                            self.messages.setdefault(channel["topic"], [])
-                        self.subscribe([c["id"] for c in op["channels"]])
-                    elif op["op"] == "status" and (
-                            unknown := re.fullmatch(r"Unknown channel ID: (\d+)", op["message"])):
-                        # foxglove-sdk 0.30 can advertise a channel to a client that connects
-                        # while it is created before it accepts subscriptions to it: ask again
-                        self.subscribe([int(unknown.group(1))])
-                elif frame[0] == 0x01:  # Message Data: subscription id, log time, payload
-                    subscription, log_time = struct.unpack_from("<IQ", frame, 1)
-                    topic = self.channels[subscription]["topic"]
-                    self.messages[topic].append((log_time, frame[13:]))
-                    self.first.set()
+            with self.ws:  # as a context manager, as websockets asks
+                while True:
+                    frame = self.ws.recv()
+                    if isinstance(frame, str):
+                        op = json.loads(frame)
+                        if op["op"] == "advertise":
+                            for channel in op["channels"]:
+                                self.channels[channel["id"]] = channel
+                                self.messages.setdefault(channel["topic"], [])
+                            self.subscribe([c["id"] for c in op["channels"]])
+                        elif op["op"] == "status" and (
+                                unknown := re.fullmatch(r"Unknown channel ID: (\d+)", op["message"])):
+                            # foxglove-sdk 0.30 can advertise a channel to a client that connects
+                            # while it is created before it accepts subscriptions to it: ask again
+                            self.subscribe([int(unknown.group(1))])
+                    elif frame[0] == 0x01:  # Message Data: subscription id, log time, payload
+                        subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+                        topic = self.channels[subscription]["topic"]
+                        self.messages[topic].append((log_time, frame[13:]))
+                        self.first.set()
         except ConnectionClosed:
             pass
 
@@ -81,7 +82,7 @@ class Client(threading.Thread):
 def slow_client(port, topics):
     """A client that subscribes to ``topics`` as they are advertised, then reads no more: the
     websockets connection stops reading its socket once it holds one message (max_queue=1)."""
-    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], max_queue=1)
+    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], max_queue=1).__enter__()
     channels = set()
     while len(channels) < topics:
         op = json.loads(ws.recv(timeout=30))

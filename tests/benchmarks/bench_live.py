@@ -66,19 +66,20 @@ class Counter(threading.Thread):
 
     def run(self):
         try:
-            while True:
-                frame = self.ws.recv()
-                if isinstance(frame, str):
-                    op = json.loads(frame)
-                    if op["op"] == "advertise":
-                        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": c["id"], "channelId": c["id"]} for c in op["channels"]]}))
-                    continue
-                now = time.monotonic()
-                self.first = self.first or now
-                self.last = now
-                self.messages += 1
-                self.bytes += len(frame)
+            with self.ws:  # as a context manager, as websockets asks
+                while True:
+                    frame = self.ws.recv()
+                    if isinstance(frame, str):
+                        op = json.loads(frame)
+                        if op["op"] == "advertise":
+                            self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": c["id"], "channelId": c["id"]} for c in op["channels"]]}))
+                        continue
+                    now = time.monotonic()
+                    self.first = self.first or now
+                    self.last = now
+                    self.messages += 1
+                    self.bytes += len(frame)
         except ConnectionClosed:
             pass
 
