@@ -2,9 +2,9 @@
 
 A WebSocket client (``websockets``, speaking the protocol's JSON advertise/subscribe and binary
 Message Data frames) watches runs of the scripted stub FMU: it receives every topic's messages
-in order, with the log's schemas, log times and payloads; a client that never reads does not
-hold the run up (nor the command's exit) and loses messages; the log is the plain run's; the port is free again
-after the run and after SIGINT; a port in use is one line and exit 2.
+in order, with the log's schemas, log times and payloads; a client that never reads holds up
+neither the run nor the command's exit, and loses messages; the log is the plain run's; the
+port is free again after the run and after SIGINT; a port in use is one line and exit 2.
 """
 
 import json
@@ -61,8 +61,8 @@ class Client(threading.Thread):
                                 self.channels[channel["id"]] = channel
                                 self.messages.setdefault(channel["topic"], [])
                             self.subscribe([c["id"] for c in op["channels"]])
-                        elif op["op"] == "status" and (
-                                unknown := re.fullmatch(r"Unknown channel ID: (\d+)", op["message"])):
+                        elif op["op"] == "status" and (unknown := re.fullmatch(
+                                r"Unknown channel ID: (\d+)", op["message"])):
                             # foxglove-sdk 0.30 can advertise a channel to a client that connects
                             # while it is created before it accepts subscriptions to it: ask again
                             self.subscribe([int(unknown.group(1))])
@@ -175,7 +175,8 @@ def test_live_log_equals_a_plain_runs(stub, tmp_path):
     process, _ = spawn("simulate", *argv, "--out", tmp_path / "live.mcap",
                        "--realtime-factor", 50)
     finished(process)
-    (a, a_channels), (b, b_channels) = logged(tmp_path / "plain.mcap"), logged(tmp_path / "live.mcap")
+    (a, a_channels) = logged(tmp_path / "plain.mcap")
+    (b, b_channels) = logged(tmp_path / "live.mcap")
     assert a == b
     assert {t: (c.message_encoding, c.metadata, s.name, s.encoding, s.data)
             for t, (c, s) in a_channels.items()} == \

@@ -18,12 +18,13 @@ step as without ``--live``.
 
 Clients: one that connects late gets the run from then on; messages go out only on the
 channels some client subscribed to (without a client the tap only paces). Publishing never
-waits for a client: foxglove-sdk queues at most ``backlog`` messages per client and, when the queue is
-full, drops that client's oldest message (other clients are not affected). foxglove-sdk 0.30
-neither reports these drops nor counts them where a caller can read them (it logs "outbox for
-client ... full" at most every 30 s through the Rust log), so the ``railride.live`` record this
-tap adds at the end of the log gives, per client, the messages offered to it (published on the
-topics it subscribed to, while subscribed) and says that the drops are not reported.
+waits for a client: foxglove-sdk queues at most ``backlog`` messages per client and, when the
+queue is full, drops that client's oldest message (other clients are not affected).
+foxglove-sdk 0.30 neither reports these drops nor counts them where a caller can read them (it
+logs "outbox for client ... full" at most every 30 s through the Rust log), so the
+``railride.live`` record this tap adds at the end of the log gives, per client, the messages
+offered to it (published on the topics it subscribed to, while subscribed) and says that the
+drops are not reported.
 
 Pitfalls of foxglove-sdk 0.30 met here: its ``stop`` waits for every client to take its close
 frame, which one that reads nothing never does (:meth:`LiveServer.close` waits
@@ -56,9 +57,9 @@ BACKLOG_MESSAGES = 16384
 #: longest wait for clients to be disconnected at the end [s]
 CLOSE_WAIT_S = 1.0
 #: what the record says of drops (foxglove-sdk does not expose them)
-DROPS_NOT_REPORTED = ("not reported by foxglove-sdk {version}: a client whose queue of {backlog} messages "
-                      "is full loses its oldest queued message; offered minus received is what "
-                      "a client lost")
+DROPS_NOT_REPORTED = ("not reported by foxglove-sdk {version}: a client whose queue of "
+                      "{backlog} messages is full loses its oldest queued message; offered "
+                      "minus received is what a client lost")
 
 
 def check_realtime_factor(value: float) -> float:
