@@ -28,10 +28,11 @@ drops are not reported.
 
 Pitfalls of foxglove-sdk 0.30 met here: its ``stop`` waits for every client to take its close
 frame, which one that reads nothing never does (:meth:`LiveServer.close` waits
-:data:`CLOSE_WAIT_S` at most; the listening socket is closed at once); and a client that
-connects while channels are being created can be advertised a channel before the server
-accepts subscriptions to it (the server answers with a status "Unknown channel ID"; subscribing
-again works).
+:data:`CLOSE_WAIT_S` at most; the listening socket is closed at once); and it sends a
+channel's advertisement to a connected client before it records the channel for that client
+(``ConnectedClient::advertise_channels``), so a client that subscribes at once to a channel
+created while it is connected (at the start of a run, or a series added during it) can be
+answered with a status "Unknown channel ID"; subscribing again works.
 """
 
 from __future__ import annotations
