@@ -55,7 +55,7 @@ from railride.fmi.simulate import (EXIT_FMU_ERROR, EXIT_INTERRUPTED, EXIT_OK, _v
 from railride.fmi.ssp import SspSystem, read_ssp
 from railride.interrupts import stop_on_signals
 from railride.limits import check_disk_space
-from railride.log.writer import (RIDE_TOPICS, LogTopic, RideLogWriter, float64_topic,
+from railride.log.writer import (RIDE_TOPICS, LogTap, LogTopic, RideLogWriter, float64_topic,
                                  output_names, ros2_field_name)
 from railride_model.interface import simulator_from_values
 
@@ -201,7 +201,7 @@ def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = N
                step_s: float | None = None, settings: Mapping[str, str] = {},
                stop: threading.Event | None = None, command: str = "",
                on_log: Callable[[str, LogMessage], None] | None = None,
-               comfort: bool = True) -> CosimOutcome:
+               tap: LogTap | None = None, comfort: bool = True) -> CosimOutcome:
     """Run the SSP's system from its start time for ``duration_s`` at the fixed step
     ``step_s`` [s], every step into the MCAP log ``out``.
 
@@ -209,10 +209,11 @@ def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = N
     UserError before the log exists. Once it exists the log is always finished: an FMU error
     ends the run with a ``railride.stop`` record giving the component, the FMU's messages and
     the time; a set ``stop`` event (SIGINT/SIGTERM when ``stop`` is None) after the current
-    step. ``on_log(component, message)`` sees every message of every FMU as it comes.
-    With ``comfort`` the log also carries the comfort channels of the vehicle's
-    /carbody/acceleration, computed as the run goes (:class:`~railride.comfort.annotate.
-    LiveComfort`; none without a vehicle component).
+    step. ``on_log(component, message)`` sees every message of every FMU as it comes; ``tap``
+    every channel and message of the log as it is written (``--live``). With ``comfort`` the
+    log also carries the comfort channels of the vehicle's /carbody/acceleration, computed as
+    the run goes (:class:`~railride.comfort.annotate.LiveComfort`; none without a vehicle
+    component).
     """
     started = time.monotonic()
     system = read_ssp(ssp)
@@ -258,20 +259,20 @@ def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = N
         order = list(members.values())
         topics, columns = _topics(order)
         out.parent.mkdir(parents=True, exist_ok=True)
-        log = RideLogWriter(out, h, topics=topics)
-        live = LiveComfort.for_log(log, command) if comfort else None
+        log = RideLogWriter(out, h, topics=topics, tap=tap)
+        channels = LiveComfort.for_log(log, command) if comfort else None
         master = _Master(system, order, h, t0)
         try:
             log.start()
             _write_metadata(log, system, order, h, n_steps, command)
             try:
-                steps, reason = master.run(n_steps, live or log, columns, stop)
+                steps, reason = master.run(n_steps, channels or log, columns, stop)
                 failure = None
             except _ComponentError as exc:
                 failure = exc
                 reason = f"component {failure.component!r}: {failure.error}"
-            if live is not None:
-                live.finish(reason)
+            if channels is not None:
+                channels.finish(reason)
             if failure is not None:
                 log.add_metadata("railride.stop", _stop_record(failure.error.time_s - t0,
                                                                failure.error.steps, reason))
