@@ -129,17 +129,25 @@ def test_client_receives_every_topic_in_order_as_logged(stub, tmp_path):
     finished(process)
     client.join(timeout=30)
     messages, channels = logged(out)
-    assert set(client.messages) == {t.name for t in RIDE_TOPICS} == set(messages)
+    # every topic of the log, the comfort channels computed as the run goes among them (Wz
+    # per 5 s record is advertised but has no message in 4 s); no other
+    received_topics = {topic for topic, received in client.messages.items() if received}
+    assert received_topics == set(messages) == {t.name for t in RIDE_TOPICS} | {
+        f"/carbody/acceleration/{s}" for s in ("iso2631_rms_wb", "iso2631_rms_wk", "en12299_cc")}
+    assert set(client.messages) - received_topics == {"/carbody/acceleration/wz_quality",
+                                                      "/carbody/acceleration/wz_comfort"}
     for advertised in client.channels.values():
+        if advertised["topic"] not in received_topics:
+            continue  # no message in the log, where logged() finds its channel
         channel, schema = channels[advertised["topic"]]
         assert (advertised["encoding"], advertised["schemaEncoding"]) == ("cdr", "ros2msg")
         assert advertised["schemaName"] == schema.name
         assert advertised["schema"] == schema.data.decode()
         assert advertised["metadata"] == channel.metadata
-    for topic, received in client.messages.items():
+    for topic in received_topics:
         # a client that connects late gets the run from then on: from its first message to
         # the last, every message of the log, in order, with its log time and bytes
-        assert received, topic
+        received = client.messages[topic]
         start = messages[topic].index(received[0])
         assert received == messages[topic][start:], topic
     first = client.messages["/carbody/acceleration"][0][0]
@@ -157,7 +165,8 @@ def test_slow_client_does_not_hold_up_the_run_and_loses_messages(stub, tmp_path)
     live = read_log(out).metadata["railride.live"]
     published = int(live["messages_published"])  # while a client was subscribed
     offered = [int(v) for k, v in live.items() if k.endswith(".offered")]
-    assert len(offered) == 1 and 0 < offered[0] <= published <= 30_001 * len(RIDE_TOPICS)
+    in_log = sum(len(rows) for rows in logged(out)[0].values())  # samples and comfort channels
+    assert len(offered) == 1 and 0 < offered[0] <= published <= in_log
     frames = 0
     try:
         while True:  # what reached it, until the server's close
@@ -186,10 +195,13 @@ def test_live_log_equals_a_plain_runs(stub, tmp_path):
     live_meta = dict(live_log.metadata)
     assert set(live_meta.pop("railride.live")) >= {"host", "port", "realtime_factor",
                                                    "messages_published", "clients", "dropped"}
-    # what differs: the command line and the wall-clock start, nothing else
+    # what differs: the command line and the wall-clock start, and the file and command that
+    # the comfort channels' record names, nothing else
     for meta in (plain_log.metadata, live_meta):
         meta["railride.run"] = {k: v for k, v in meta["railride.run"].items()
                                 if k not in ("command", "started_utc")}
+        meta["railride.ride_indices"] = {k: v for k, v in meta["railride.ride_indices"].items()
+                                         if k not in ("source", "command")}
     assert plain_log.metadata == live_meta
     assert plain_log.attachments == live_log.attachments
 
@@ -311,7 +323,10 @@ def test_cosim_live_serves_every_component_topic_as_logged(built_fmu, skyhook_fm
     finished(process)
     client.join(timeout=30)
     messages, _ = logged(out)
-    assert set(client.messages) == set(messages) > {t.name for t in RIDE_TOPICS}
-    for topic, received in client.messages.items():
-        assert received, topic
+    # Wz per 5 s record is advertised but has no message in 2 s
+    received_topics = {topic for topic, received in client.messages.items() if received}
+    assert received_topics == set(messages) > {t.name for t in RIDE_TOPICS} | {
+        "/carbody/acceleration/en12299_cc"}
+    for topic in received_topics:
+        received = client.messages[topic]
         assert received == messages[topic][messages[topic].index(received[0]):], topic

@@ -367,8 +367,8 @@ class LiveComfort:
     """The comfort channels of /carbody/acceleration in a run's own log, computed as it runs.
 
     A sink for the runner in place of ``log.write_samples`` (:meth:`write_samples`, same
-    arguments): each block goes to the log, and every :data:`LIVE_BLOCK_S` of samples the
-    accelerations go through the same :class:`~railride.comfort.analysis.IndexStream` and
+    arguments): each block goes to the log, and every :data:`LIVE_BLOCK_S` of samples (the
+    first block at once) the accelerations go through the same :class:`~railride.comfort.analysis.IndexStream` and
     :class:`Annotator` as ``railride wz --annotate`` (default options), whose series go into the
     same log through the same writer. :meth:`finish`, on the way out of any run that ends with
     a log (complete, stopped, FMU error), computes the rest and writes the report's record.
@@ -407,7 +407,10 @@ class LiveComfort:
             self._first = first_sample
         self._pending.append(outputs[:, self.columns].T.copy())
         self._pending_n += len(outputs)
-        if self._pending_n >= self.block:
+        # the first block as soon as the sample rate can be known (3 samples): the channels
+        # are created then, at the start of the run, where a live client (--live) subscribes to
+        # them before their first message
+        if self._pending_n >= (self.block if self.stream.groups else 3):
             self._flush()
 
     def _flush(self) -> None:
