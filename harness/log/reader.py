@@ -70,6 +70,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from railride.errors import UserError
+from railride.log.writer import log_times_ns
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
@@ -651,11 +652,18 @@ class LogReader:
         self.topics: set[str] = set()
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: dict[str, bytes] = {}
+        #: media type of each attachment
+        self.media_types: dict[str, str] = {}
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._decoders: dict[int, ChannelDecoder] = {}
         self._factories = decoder_factories()
         self._summary: LogSummary | None | bool = False
+
+    def channel(self, topic: str) -> tuple[Channel, Schema | None] | None:
+        """The first channel of ``topic`` met so far and its schema, or None."""
+        channel = next((c for c in self._channels.values() if c.topic == topic), None)
+        return None if channel is None else (channel, self._schemas.get(channel.schema_id))
 
     def _wanted(self, topic: str) -> bool:
         return self.wanted_topics is None or topic in self.wanted_topics
@@ -1036,6 +1044,7 @@ class LogReader:
                     self.metadata[record.name] = dict(record.metadata)
                 elif opcode == Opcode.ATTACHMENT:
                     self.attachments[record.name] = bytes(record.data)
+                    self.media_types[record.name] = record.media_type
             if pending is not None:
                 yield from emit(chunk_blocks())
             if top_level:
@@ -1232,6 +1241,12 @@ class UniformSampler:
         mean = float(t[-1] - t[0]) / (t.size - 1)
         self._dt_ns = mean if np.all(np.abs(d - mean) <= self.tolerance * mean + 1) else median
         rate = 1e9 / self._dt_ns
+        whole = round(rate)
+        if whole >= 1 and np.array_equal(t - t[0], log_times_ns(0, t.size, 1.0 / whole)):
+            # k / fs rounded to the nanosecond, as railride logs a whole rate: that rate
+            # exactly, so that the indices' log times fall on the samples' whatever the block
+            # (the mean of rounded intervals is off by up to 0.5 ns over the block)
+            self._dt_ns, rate = 1e9 / whole, float(whole)
         if rate < self.min_rate_hz:
             raise UserError(f"sample rate must be >= {self.min_rate_hz:g} Hz to cover the 30 Hz "
                             f"band [Hz]; got {rate:.6g}")
