@@ -223,6 +223,7 @@ def render(layout: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     folder = Path(argv[0]) if argv else DEFAULT_DIR
+    folder.mkdir(parents=True, exist_ok=True)
     for name, layout in layout_files().items():
         (folder / name).write_text(render(layout), encoding="utf-8")
         print(f"wrote {folder / name}")
