@@ -248,3 +248,52 @@ def test_blocks_meet_the_track_at_the_times_single_steps_always_used():
     names = [o.name for o in block.outputs]
     columns = [names.index(f"track.z_axle{j}") for j in range(1, 5)]
     np.testing.assert_array_equal(got[:, columns], expected)
+
+
+def _host(sim, schedule, prefetch):
+    """Engines as a bridge's host asks for them: per (step size [s], steps taken of the
+    engine), the engine's end times and track signals; the runtime's ``prefetch`` after each.
+    The host hands back the engine's state as it got it: the track does not depend on it."""
+    got, t = [], 0.0
+    for h, taken in schedule:
+        if h == "snapshot":
+            saved = sim.snapshot()
+            continue
+        if h == "restore":
+            sim.restore(saved)
+            t = sim.time
+            continue
+        e = sim.engine(t, h)
+        if prefetch:
+            sim.prefetch()
+        taken = min(taken, e.count)
+        got.append((e.ends[:taken].copy(), e.signals[:taken].copy()))
+        t = float(e.ends[taken - 1])
+        sim.take_steps(taken, t, e.x, e.signals[taken - 1])
+    return got
+
+
+def test_prefetched_track_equals_the_track_computed_on_request():
+    """The runtime computes the next block of track while its host steps: the engines then
+    carry the very bits they carry without it, also where the host leaves a block early
+    (a large step size change at 500 km/h, far behind what was prefetched), restores a
+    snapshot taken before the prefetch, or starts again."""
+    speed = 500 / 3.6
+
+    def sim():
+        s = VehicleSimulator(VehicleParameters(), speed, track=make_track(4.032e-7, 5, 1, speed))
+        s.initialise(0.0)
+        return s
+    full = [(2e-3, 4096)] * 8
+    schedule = (full + [(2e-3, 10), (0.05, 3), ("snapshot", 0), (2e-3, 4096), (2e-3, 4096),
+                        ("restore", 0), (2e-3, 4096), (2e-3, 7), (2e-3, 4096)] + full)
+    with_prefetch, without = _host(sim(), schedule, True), _host(sim(), schedule, False)
+    assert len(with_prefetch) == len(without)
+    for (ends_a, signals_a), (ends_b, signals_b) in zip(with_prefetch, without):
+        np.testing.assert_array_equal(ends_a, ends_b)
+        np.testing.assert_array_equal(signals_a, signals_b)
+    a, b = sim(), sim()
+    _host(a, full, True), _host(b, full, False)
+    a.initialise(0.0), b.initialise(0.0)
+    for (_, signals_a), (_, signals_b) in zip(_host(a, full, True), _host(b, full, False)):
+        np.testing.assert_array_equal(signals_a, signals_b)

@@ -68,6 +68,9 @@ and the runtime answers with the bridge's status and message. Every request firs
 runtime the state the host reached (``Bridge.advance``), so that ``fmi2GetFMUstate`` and every
 other call see the state as it is. So the runtime is called once per block, and every step
 of a run is taken by the same arithmetic, whatever the blocks or the calls between steps.
+The runtime is idle while its host steps: after the reply to an ``OP_ENGINE`` it has the slave
+compute the track of the block that follows (``fmi_prefetch``), on the other core, so that
+the next ``OP_ENGINE`` costs a copy instead of the track's synthesis (a millisecond a block).
 
 What a slave may provide
 ------------------------
@@ -89,6 +92,8 @@ and have the host take its steps:
 - ``fmi_engine(current_time, step_size)``: (an engine for steps of ``step_size`` [s] from
   ``current_time`` [s] on, the value references of its held inputs, their values); the engine
   as :class:`railride_model.simulation.Engine` has it;
+- ``fmi_prefetch()`` (optional): called after an engine was handed over, before the next
+  request: prepare what the next ``fmi_engine`` will likely need (an exception is ignored);
 - ``fmi_advance(steps, time, x, previous)``: the host took ``steps`` steps of the engine,
   reaching the state ``x`` and the track signals ``previous`` at ``time`` [s] (its outputs
   are in ``fmi_reals`` already).

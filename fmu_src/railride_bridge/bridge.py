@@ -125,6 +125,13 @@ class Bridge:
             return None
         return engine(current_time, step_size)
 
+    def prefetch(self) -> None:
+        """Let the slave prepare its next engine while the host steps (its ``fmi_prefetch``,
+        if it has one): called after an engine was handed over, before the next request."""
+        prefetch = getattr(self.slave, "fmi_prefetch", None)
+        if prefetch is not None:
+            prefetch()
+
     def real_inputs(self) -> list[int]:
         """The value references of the Real inputs: in step mode the bridge takes any value
         for them, so that the host may collect their sets and send them with its next call."""

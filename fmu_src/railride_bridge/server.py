@@ -102,6 +102,7 @@ class Server:
         self.reals = self.valid = None
         self.published = None
         self.generation = 0
+        self.prefetch_due = False  # for the engine written last (idle)
         warnings.showwarning = self._warning
 
     # -- the shared memory ----------------------------------------------------------------
@@ -336,7 +337,21 @@ class Server:
         except Exception:  # noqa: BLE001 - the step the slave cannot take: the runtime takes
             found = None   # it and reports why (fmi2DoStep's status and message)
         self._write_engine(found)
+        self.prefetch_due = self.engine is not None and found[0].count > 0
         return OK if self.engine is not None else DISCARD
+
+    def idle(self) -> None:
+        """After a reply, before the next request: while the host takes the steps of a new
+        engine, the slave computes what the next one needs (Bridge.prefetch). A failure is
+        the next engine's to report, so it is dropped here."""
+        if self.prefetch_due:
+            self.prefetch_due = False
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # the next engine's to say, if it is used
+                    self.bridge.prefetch()
+            except Exception:  # noqa: BLE001 - the next OP_ENGINE computes it again and says why
+                pass
 
     def boolean_status(self, r: Reader, out: Writer) -> int:
         status, value = self.bridge.boolean_status(r.i32())
@@ -386,3 +401,4 @@ def main() -> None:
             os._exit(0)  # the host freed the instance or ended: nothing to finalise
         reply = server.handle(request)
         _write(_U32.pack(len(reply)) + reply)
+        server.idle()

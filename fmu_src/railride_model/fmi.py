@@ -256,6 +256,11 @@ class RailVehicle(Fmi2Slave):
             return engine, self._track_refs + self._force_refs, self._track_in + self._force
         return engine, self._force_refs, list(self._force)
 
+    def fmi_prefetch(self):
+        """While the bridge's host steps: the track of the engine after the last one
+        (:meth:`~.simulation.VehicleSimulator.prefetch`)."""
+        self._sim.prefetch()
+
     def fmi_advance(self, steps, time, x, previous):
         """The bridge's host took ``steps`` steps of :meth:`fmi_engine` itself, reaching the
         state ``x`` and the track signals ``previous`` at ``time`` [s] (the outputs it wrote

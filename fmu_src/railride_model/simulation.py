@@ -193,6 +193,9 @@ class VehicleSimulator:
         # no input has changed since the last step started
         self._steady = False
         self._engine: Engine | None = None
+        # the track signals of the engine after the current one, computed ahead of the host's
+        # request (:meth:`prefetch`): (track, grid, first step, ends, eta, v)
+        self._prefetched: tuple | None = None
 
     # -- state and held inputs -------------------------------------------------------------
     @property
@@ -232,10 +235,11 @@ class VehicleSimulator:
         self._held_force = [float(f) for f in force]
         self._force = _frozen(np.array(self._held_force))
 
-    def _track_at(self, t) -> tuple[np.ndarray, np.ndarray]:
-        """Axle displacements [m] and velocities [m/s] at time(s) t [s], shape t.shape + (4,)."""
+    def _track_at(self, t, keep: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Axle displacements [m] and velocities [m/s] at time(s) t [s], shape t.shape + (4,);
+        ``keep``: the generator forgets nothing (:meth:`TrackGenerator.__call__`)."""
         positions = self.speed * np.asarray(t, dtype=float)[..., None] + self._axle_s0
-        eta, slope = self.track(positions)
+        eta, slope = self.track(positions, keep)
         return eta, slope * self.speed
 
     def _on_grid(self, current_time: float, step_size: float) -> int:
@@ -289,7 +293,7 @@ class VehicleSimulator:
         dynamic part of the response.
         """
         self.time = float(start_time)
-        self._grid = self._chunk = self._ahead = None
+        self._grid = self._chunk = self._ahead = self._prefetched = None
         self._ahead_next, self._steady = _AHEAD_FIRST, False
         if self.track is not None:
             self.track.reset()
@@ -355,8 +359,7 @@ class VehicleSimulator:
             last = self._engine
             count = min(AHEAD_STEPS, 2 * last.count if last is not None and last.count
                         and last.taken == last.count else _AHEAD_FIRST)
-            ends = g.end(k + np.arange(count))
-            eta, v = self._track_at(ends)
+            ends, eta, v = self._block_signals(k, count)
             m = 2 * N_AXLES
             engine = Engine(step_size, d.Phi, d.Psi[:, :m], d.Psi[:, m:], d.Gamma_f, self._cx,
                             self._du[:, :m], self._du[:, m:], self._x.copy(),
@@ -367,6 +370,31 @@ class VehicleSimulator:
                             self._x.copy(), np.zeros(0), None, np.zeros((0, 0)))
         self._engine = engine
         return engine
+
+    def _block_signals(self, k: int, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """End times [s] of steps k .. k+count-1 of the current run and the axle displacements
+        [m] and velocities [m/s] there: :meth:`prefetch`'s if it computed these, else now."""
+        found, self._prefetched = self._prefetched, None
+        if found is not None:
+            track, grid, first, ends, eta, v = found
+            if track is self.track and grid is self._grid and first == k and len(ends) == count:
+                return ends, eta, v
+        ends = self._grid.end(k + np.arange(count))
+        return (ends, *self._track_at(ends))
+
+    def prefetch(self) -> None:
+        """Compute the track signals of the engine that follows the last :meth:`engine`, as
+        if the host takes all of its steps and goes on with the same step size, so that the
+        next :meth:`engine` finds them ready (a runtime process calls this while its host
+        steps). The track generator is only extended, never cut, so every other request
+        afterwards meets the very samples it would have met without it; :meth:`engine`
+        uses the signals only for exactly that next block of the same run and track."""
+        e, g = self._engine, self._grid
+        if self.track is None or e is None or e.taken or not e.count or g is None:
+            return
+        first, count = g.steps + e.count, min(AHEAD_STEPS, 2 * e.count)
+        ends = g.end(first + np.arange(count))
+        self._prefetched = (self.track, g, first, ends, *self._track_at(ends, keep=True))
 
     def take_steps(self, steps: int, time: float, x, previous) -> None:
         """The host took the next ``steps`` steps of :meth:`engine` itself, reaching the state

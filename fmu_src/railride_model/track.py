@@ -506,8 +506,11 @@ class TrackGenerator:
             self._samples = self._samples[drop:]
             self._first += drop
 
-    def __call__(self, s) -> tuple[np.ndarray, np.ndarray]:
-        """Irregularity [m] and its slope d(eta)/ds [m/m] at positions ``s`` [m]."""
+    def __call__(self, s, keep: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Irregularity [m] and its slope d(eta)/ds [m/m] at positions ``s`` [m].
+
+        ``keep``: forget nothing behind ``s`` (a query ahead of the next ones, which may then
+        still start where the last query did)."""
         s = np.asarray(s, dtype=float)
         u = s / self.grid_spacing
         lo = float(u.min(initial=np.inf))
@@ -517,8 +520,10 @@ class TrackGenerator:
                 f"(the stretch still kept) [m]; got {s.min()!r}")
         while u.max() + 2 >= self._first + len(self._samples):
             self._extend()
+            if not keep:
+                self._drop_before(lo)
+        if not keep:
             self._drop_before(lo)
-        self._drop_before(lo)
         return hermite(self._samples, u - self._first, self.grid_spacing)
 
 
