@@ -53,6 +53,12 @@ typedef struct {
     char *guid;           /* the modelDescription's GUID */
 } bridge_config;
 
+/* LANES doubles that one instruction computes (SSE2, on any x86-64), and the most lanes of
+   sums a product keeps in registers at once (PANEL; 16 SSE registers) */
+#define LANES 2
+#define PANEL 6
+typedef double lanes __attribute__((vector_size(LANES * sizeof(double))));
+
 typedef struct {
     char *name;
     fmi2CallbackFunctions cb;
@@ -68,6 +74,10 @@ typedef struct {
     uint32_t *output_vrs, *held_vrs;
     double *x, *previous, *held, *phi, *g_prev, *g_next, *g_held, *c, *d_next, *d_held;
     double *ends, *signals;
+    uint64_t prepared;       /* the generation of the engine in a_x and a_y; 0: none yet */
+    lanes *a_x, *a_y;        /* the engine by columns (engine_prepare) */
+    lanes *x_next, *y_next;  /* the state and the outputs a step computes */
+    double *w;               /* the inputs of a product, stacked */
     unsigned char *is_input; /* by value reference: a Real input */
     double *last_input;      /* the value last set in step mode, while known[vr] */
     unsigned char *known;
@@ -436,13 +446,24 @@ static int map_memory(Instance *in, int memfd) {
     in->ends = AT(double, ends_offset);
     in->signals = AT(double, signals_offset);
 #undef AT
+    /* the engine by columns, each padded to whole lanes: at most every input of a product */
+    size_t columns = (size_t)layout.max_states + 2 * layout.max_signals + layout.max_held + 1;
+    size_t x_lanes = (layout.max_states + LANES - 1) / LANES + 1,
+           y_lanes = (layout.n_outputs + LANES - 1) / LANES + 1;
+    if (posix_memalign((void **)&in->a_x, sizeof(lanes), columns * x_lanes * sizeof(lanes)) ||
+        posix_memalign((void **)&in->a_y, sizeof(lanes), columns * y_lanes * sizeof(lanes)) ||
+        posix_memalign((void **)&in->x_next, sizeof(lanes), x_lanes * sizeof(lanes)) ||
+        posix_memalign((void **)&in->y_next, sizeof(lanes), y_lanes * sizeof(lanes)))
+        return -1;
+    in->w = calloc(columns, sizeof(double));
     size_t n = layout.n_reals ? layout.n_reals : 1;
     in->is_input = calloc(n, 1);
     in->known = calloc(n, 1);
     in->last_input = calloc(n, sizeof(double));
     in->set_vrs = calloc(n, sizeof(uint32_t));
     in->set_values = calloc(n, sizeof(double));
-    if (!in->is_input || !in->known || !in->last_input || !in->set_vrs || !in->set_values)
+    if (!in->w || !in->is_input || !in->known || !in->last_input || !in->set_vrs ||
+        !in->set_values)
         return -1;
     const uint32_t *inputs = (const uint32_t *)(in->memory + layout.inputs_vr_offset);
     for (uint32_t i = 0; i < layout.n_inputs; i++)
@@ -483,6 +504,64 @@ static void forget_inputs(Instance *in) {
 /* fabs as the compiler's built-in (isfinite is one in math.h): the library needs no libm */
 #define fabs __builtin_fabs
 
+/* The matrices of an engine side by side, [Phi G_prev G_next G_held] (rows: the states) and
+   [C D_next D_held] (rows: the outputs), rearranged for product(): the rows padded with zeros
+   to whole lanes and cut into panels of PANEL lanes at most; each panel stored by columns, so
+   that a product is one multiply-add of whole lanes per column, and every row's sum keeps the
+   order of its columns. */
+static void engine_prepare(Instance *in) {
+    const bridge_engine *e = in->engine;
+    const uint32_t n = e->n, m = e->m, p = e->p, q = in->layout.n_outputs;
+    const struct {
+        lanes *into;
+        uint32_t rows, count;
+        const double *blocks[4];
+        uint32_t widths[4];
+    } products[2] = {{in->a_x, n, 4, {in->phi, in->g_prev, in->g_next, in->g_held}, {n, m, m, p}},
+                     {in->a_y, q, 3, {in->c, in->d_next, in->d_held}, {n, m, p}}};
+    for (int i = 0; i < 2; i++) {
+        const uint32_t rows = products[i].rows, all = (rows + LANES - 1) / LANES;
+        double *at = (double *)products[i].into;
+        for (uint32_t first = 0; first < all; first += PANEL) {
+            const uint32_t panel = all - first < PANEL ? all - first : PANEL;
+            for (uint32_t b = 0; b < products[i].count; b++) {
+                const double *block = products[i].blocks[b];
+                const uint32_t width = products[i].widths[b];
+                for (uint32_t k = 0; k < width; k++)
+                    for (uint32_t r = first * LANES; r < (first + panel) * LANES; r++)
+                        *at++ = r < rows ? block[(size_t)r * width + k] : 0.0;
+            }
+        }
+    }
+    in->prepared = e->generation;
+}
+
+/* out = A w for one panel of N lanes of A (engine_prepare), its sums in registers */
+#define PANEL_PRODUCT(N)                                                                     \
+    static void panel_##N(lanes *out, const lanes *a, const double *w, uint32_t columns) {   \
+        lanes sum[N];                                                                        \
+        _Pragma("GCC unroll 8") for (int r = 0; r < N; r++) sum[r] = (lanes){0.0, 0.0};     \
+        for (uint32_t j = 0; j < columns; j++, a += N) {                                     \
+            const lanes wj = {w[j], w[j]};                                                   \
+            _Pragma("GCC unroll 8") for (int r = 0; r < N; r++) sum[r] += a[r] * wj;         \
+        }                                                                                    \
+        _Pragma("GCC unroll 8") for (int r = 0; r < N; r++) out[r] = sum[r];                \
+    }
+PANEL_PRODUCT(1) PANEL_PRODUCT(2) PANEL_PRODUCT(3) PANEL_PRODUCT(4) PANEL_PRODUCT(5)
+PANEL_PRODUCT(6)
+
+/* out = A w for A as engine_prepare stores it, `columns` columns of `count` lanes */
+static void product(lanes *out, const lanes *a, const double *w, uint32_t columns,
+                    uint32_t count) {
+    static void (*const panels[PANEL + 1])(lanes *, const lanes *, const double *, uint32_t) = {
+        NULL, panel_1, panel_2, panel_3, panel_4, panel_5, panel_6};
+    for (uint32_t first = 0; first < count; first += PANEL) {
+        const uint32_t panel = count - first < PANEL ? count - first : PANEL;
+        panels[panel](out + first, a, w, columns);
+        a += (size_t)columns * panel;
+    }
+}
+
 /* The next step in the host, if the engine can take it: the bridge's checks of do_step (step
    mode, a positive finite step, the time where the last step ended), the engine's step size,
    and for an internal track the next row of the block, met at its end time as the simulator
@@ -503,27 +582,20 @@ static int engine_step(Instance *in, double t, double h) {
         if (i >= e->count || !(fabs(in->ends[i] - end) <= tolerance)) return 0;
         next = in->signals + (size_t)i * m;
     }
-    double x[in->layout.max_states], y[q];
-    const double *u = in->held, *prev = in->previous;
-    for (uint32_t r = 0; r < n; r++) {
-        const double *phi = in->phi + (size_t)r * n, *gp = in->g_prev + (size_t)r * m,
-                     *gn = in->g_next + (size_t)r * m, *gh = in->g_held + (size_t)r * p;
-        double sum = 0.0;
-        for (uint32_t k = 0; k < n; k++) sum += phi[k] * in->x[k];
-        for (uint32_t k = 0; k < m; k++) sum += gp[k] * prev[k] + gn[k] * next[k];
-        for (uint32_t k = 0; k < p; k++) sum += gh[k] * u[k];
-        x[r] = sum;
-    }
-    for (uint32_t o = 0; o < q; o++) {
-        const double *c = in->c + (size_t)o * n, *dn = in->d_next + (size_t)o * m,
-                     *dh = in->d_held + (size_t)o * p;
-        double sum = 0.0;
-        for (uint32_t k = 0; k < n; k++) sum += c[k] * x[k];
-        for (uint32_t k = 0; k < m; k++) sum += dn[k] * next[k];
-        for (uint32_t k = 0; k < p; k++) sum += dh[k] * u[k];
-        if (!isfinite(sum)) return 0;
-        y[o] = sum;
-    }
+    if (in->prepared != e->generation) engine_prepare(in);
+    double *w = in->w;
+    const double *x = (const double *)in->x_next, *y = (const double *)in->y_next;
+    memcpy(w, in->x, n * sizeof *w);
+    memcpy(w + n, in->previous, m * sizeof *w);
+    if (m) memcpy(w + n + m, next, m * sizeof *w);
+    memcpy(w + n + 2 * m, in->held, p * sizeof *w);
+    product(in->x_next, in->a_x, w, n + 2 * m + p, (n + LANES - 1) / LANES);
+    memcpy(w, x, n * sizeof *w);
+    if (m) memcpy(w + n, next, m * sizeof *w);
+    memcpy(w + n + m, in->held, p * sizeof *w);
+    product(in->y_next, in->a_y, w, n + m + p, (q + LANES - 1) / LANES);
+    for (uint32_t o = 0; o < q; o++)
+        if (!isfinite(y[o])) return 0;
     memcpy(in->x, x, n * sizeof *x);
     if (m) memcpy(in->previous, next, m * sizeof *next);
     for (uint32_t o = 0; o < q; o++) in->reals[in->output_vrs[o]] = y[o];
@@ -625,6 +697,7 @@ static void free_instance(Instance *in) {
     if (in->memory) munmap(in->memory, in->memory_size);
     free(in->is_input), free(in->known), free(in->last_input), free(in->set_vrs);
     free(in->set_values);
+    free(in->a_x), free(in->a_y), free(in->x_next), free(in->y_next), free(in->w);
     for (size_t i = 0; i < in->n_strings; i++) free(in->strings[i]);
     free(in->strings);
     free(in->buf);
