@@ -28,7 +28,7 @@ import time
 import zipfile
 import zlib
 from collections import deque
-from ctypes import POINTER, byref, c_double, cast
+from ctypes import CDLL, POINTER, byref, c_double, c_int, c_size_t, c_void_p, cast
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
@@ -436,12 +436,17 @@ class FmuRunner:
 
     def _loop(self, slave: FMU2Slave, n_steps: int, h: float, sink: Sink,
               stop: threading.Event, progress: Callable[[int], None] | None, feed=None) -> int:
-        component = slave.component
-        # the FMU's own functions, typed by fmpy, without its wrappers' Python calls per step
-        do_step, get_real, set_real = (getattr(slave.dll, name) for name in
-                                       ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal"))
+        # the FMU's own functions without fmpy's wrappers, and untyped: ctypes then passes the
+        # C values made here as they are, at about half the cost per call of typed functions
+        # (fmpy's argtypes convert every argument on every call; measured)
+        dll = CDLL(slave.dll._name, handle=slave.dll._handle)
+        do_step, get_real, set_real = dll.fmi2DoStep, dll.fmi2GetReal, dll.fmi2SetReal
+        for function in (do_step, get_real, set_real):
+            function.restype = c_int
+        component, step, true = c_void_p(slave.component), c_double(h), c_int(fmi2True)
         in_refs, n_in, _, in_row = feed if feed is not None else (None, 0, None, None)
-        refs, n_refs = self._output_refs, len(self._output_refs)
+        refs, n_refs = self._output_refs, c_size_t(len(self._output_refs))
+        n_in_c = c_size_t(n_in)
         rows, block = self._rows, self._block
         rows_per_block, max_wall = len(rows), self.max_block_wall_s
         is_set, clock = stop.is_set, time.monotonic
@@ -454,9 +459,9 @@ class FmuRunner:
             row = 1
             while k < n_steps and not is_set():
                 # the inputs at t_k, held by the FMU over the step from t_k
-                if n_in and (status := set_real(component, in_refs, n_in, in_row(k))) > fmi2Warning:
+                if n_in and (status := set_real(component, in_refs, n_in_c, in_row(k))) > fmi2Warning:
                     raise FMICallException("fmi2SetReal", status)
-                if (status := do_step(component, k * h, h, fmi2True)) > fmi2Warning:
+                if (status := do_step(component, c_double(k * h), step, true)) > fmi2Warning:
                     raise FMICallException("fmi2DoStep", status)
                 if (status := get_real(component, refs, n_refs, rows[row])) > fmi2Warning:
                     raise FMICallException("fmi2GetReal", status)
