@@ -15,12 +15,12 @@ def step_by_step(phi, x0, forcing):
     return np.array(out)
 
 
-@pytest.mark.parametrize("count", [1, 2, 3, 7, 63, 64, 65, 1000, 1024])
+@pytest.mark.parametrize("count", [1, 2, 3, 7, 63, 64, 65, 1000, 1024, 1025, 4097])
 def test_block_equals_step_by_step_for_the_vehicle(model, rng, count):
-    """Any block length, whole sub-blocks or not. The two differ by rounding only: the same
-    sums in another order, the errors of Phi's powers damped by Phi's stability (measured
-    below 1e-13 of each state's RMS); 1e-12 leaves room, a wrong power or sub-block start
-    would be off by order one."""
+    """Any block length, whole sub-blocks or not, start states one by one or nested (above
+    1024 steps). The two differ by rounding only: the same sums in another order, the errors
+    of Phi's powers damped by Phi's stability (measured below 1e-13 of each state's RMS);
+    1e-12 leaves room, a wrong power or sub-block start would be off by order one."""
     phi = discretise(model.state_space(), 0.002).Phi
     forcing = np.cumsum(rng.standard_normal((count, 12)), axis=0) * 1e-4
     x0 = rng.standard_normal(12) * 1e-2

@@ -17,6 +17,8 @@ import numpy as np
 #: took 20 times as long as on one thread, its spinning threads slowing every small product
 #: after it (measured)
 _MAX_PRODUCT = 131072
+#: longest block whose sub-blocks' start states follow one by one [-]
+_NESTED = 1024
 
 
 def unthreaded_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -31,7 +33,8 @@ def unthreaded_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class BlockRecursion:
-    """``x_{k+1} = Phi x_k + u_k`` over a block of N steps in about ``2 sqrt(N)`` numpy calls.
+    """``x_{k+1} = Phi x_k + u_k`` over a block of N steps in about ``2 sqrt(N)`` numpy calls
+    (``3 N^(1/3)`` for long blocks).
 
     A step of the exact discretisation is a few products of small matrices, which numpy pays
     mostly in call overhead. With the forcing ``u_k`` of a whole block known in advance (the
@@ -39,7 +42,9 @@ class BlockRecursion:
     the responses from rest within every sub-block advance together, one ``(nb, n) @ (n, n)``
     product per step of a sub-block; the sub-blocks' start states then follow from
     ``s_{b+1} = Phi^L s_b + z_b`` in ``nb`` small products; and every state is
-    ``x = Phi^(j+1) s_b + z_(b, j)``, one product with the stacked powers of Phi. The result is
+    ``x = Phi^(j+1) s_b + z_(b, j)``, one product with the stacked powers of Phi. A block longer
+    than :data:`_NESTED` (the track's) takes sub-blocks of ``L ~ N^(1/3)`` steps and computes
+    the start states as a block recursion of their own: about ``3 N^(1/3)`` calls. The result is
     the step-by-step recursion up to rounding (the same sums in another order): for a stable
     Phi the difference does not grow along the block; with an eigenvalue 1 (a random walk)
     it grows as the rounding of the step-by-step recursion itself does.
@@ -54,6 +59,8 @@ class BlockRecursion:
         self.Phi = np.asarray(Phi, dtype=float)
         # sub-block length -> ([Phi^1.T, ..., Phi^L.T] side by side, Phi^L.T)
         self._powers: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # sub-block length -> the recursion of the sub-blocks' start states (long blocks)
+        self._starts: dict[int, BlockRecursion] = {}
 
     def _lifted(self, length: int) -> tuple[np.ndarray, np.ndarray]:
         powers = self._powers.get(length)
@@ -76,7 +83,11 @@ class BlockRecursion:
             ``u_k``, (N, n): everything added to ``Phi x_k`` in step k.
         """
         count, n = forcing.shape
-        length = math.isqrt(count - 1) + 1  # ceil(sqrt(N)), N >= 1
+        # L = ceil(sqrt(N)); a block of more than _NESTED steps takes sub-blocks of about
+        # N^(1/3) steps, whose start states, a recursion with Phi^L of N/L steps, are
+        # computed as a block too: about 3 N^(1/3) calls in all instead of 2 sqrt(N)
+        nested = count > _NESTED
+        length = (round(count ** (1 / 3)) if nested else math.isqrt(count - 1)) + 1
         blocks = -(-count // length)
         # u[j, b] is step j of sub-block b: the sub-blocks side by side, contiguous per step
         u = np.zeros((blocks * length, n))
@@ -88,13 +99,20 @@ class BlockRecursion:
         z = u
         for j in range(1, length):
             z[j] += z[j - 1] @ phi_t
-        # start state of each sub-block
+        # start state of each sub-block: s_(b+1) = Phi^L s_b + z_(b, L-1)
         starts = np.empty((blocks, n))
         s = np.asarray(x0, dtype=float)
         last = z[-1]
-        for b in range(blocks):
-            starts[b] = s
-            s = s @ phi_l + last[b]
+        if nested:
+            inner = self._starts.get(length)
+            if inner is None:
+                inner = self._starts[length] = BlockRecursion(phi_l.T)
+            starts[0] = s
+            starts[1:] = inner(s, last[:-1])
+        else:
+            for b in range(blocks):
+                starts[b] = s
+                s = s @ phi_l + last[b]
         x = unthreaded_matmul(starts, lifted).reshape(blocks, length, n)
         x += z.swapaxes(0, 1)
         return x.reshape(-1, n)[:count]
