@@ -287,7 +287,12 @@ def test_prefetched_track_equals_the_track_computed_on_request():
     full = [(2e-3, 4096)] * 8
     schedule = (full + [(2e-3, 10), (0.05, 3), ("snapshot", 0), (2e-3, 4096), (2e-3, 4096),
                         ("restore", 0), (2e-3, 4096), (2e-3, 7), (2e-3, 4096)] + full)
-    with_prefetch, without = _host(sim(), schedule, True), _host(sim(), schedule, False)
+    a, b = sim(), sim()
+    with_prefetch, without = _host(a, schedule, True), _host(b, schedule, False)
+    # the track kept stays bounded: more by the samples of the engine prefetched last (1024
+    # steps of 2 ms), to whole blocks of the generator, than without the prefetch
+    ahead = speed * 1024 * 2e-3 / a.track.grid_spacing
+    assert len(a.track._samples) <= len(b.track._samples) + ahead + a.track._block
     assert len(with_prefetch) == len(without)
     for (ends_a, signals_a), (ends_b, signals_b) in zip(with_prefetch, without):
         np.testing.assert_array_equal(ends_a, ends_b)

@@ -378,6 +378,8 @@ class VehicleSimulator:
         if found is not None:
             track, grid, first, ends, eta, v = found
             if track is self.track and grid is self._grid and first == k and len(ends) == count:
+                # what the generator would have forgotten, had this been asked now
+                track.forget_before(float((self.speed * ends[0] + self._axle_s0).min()))
                 return ends, eta, v
         ends = self._grid.end(k + np.arange(count))
         return (ends, *self._track_at(ends))

@@ -506,11 +506,16 @@ class TrackGenerator:
             self._samples = self._samples[drop:]
             self._first += drop
 
+    def forget_before(self, s_min: float) -> None:
+        """Forget what lies behind ``s_min`` [m], as a query from there on does (with a block
+        of margin): after a query with ``keep``, once the queries have caught up with it."""
+        self._drop_before(s_min / self.grid_spacing)
+
     def __call__(self, s, keep: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Irregularity [m] and its slope d(eta)/ds [m/m] at positions ``s`` [m].
 
         ``keep``: forget nothing behind ``s`` (a query ahead of the next ones, which may then
-        still start where the last query did)."""
+        still start where the last query did; :meth:`forget_before` once they caught up)."""
         s = np.asarray(s, dtype=float)
         u = s / self.grid_spacing
         lo = float(u.min(initial=np.inf))
