@@ -91,6 +91,22 @@ def test_fmu_error_carries_the_fmus_message_and_keeps_completed_samples(runner):
     np.testing.assert_array_equal(recorder.recorded, expected_outputs(250, H))
 
 
+def test_steps_in_c_and_in_python_are_the_same_calls(stub, monkeypatch):
+    """The master loop takes its steps in C (steps.c) where a compiler is found, else one by
+    one in Python: the same samples to the bit, the same failing step."""
+    def run():
+        with FmuRunner(stub, output_names(), block_samples=64) as runner:
+            recorder = OutputRecorder(1000, len(OUTPUTS))
+            with pytest.raises(FmuError) as caught:
+                runner.run(1000, H, recorder, parameters={"fail_at": 0.5})
+            return recorder.recorded, (caught.value.function, caught.value.steps)
+    in_c = run()
+    monkeypatch.setattr("railride.fmi.runner.load_steps", lambda: None)
+    in_python = run()
+    np.testing.assert_array_equal(in_c[0], in_python[0])
+    assert in_c[1] == in_python[1] == ("fmi2DoStep", 250)
+
+
 def test_fmu_error_names_the_time_as_a_user_writes_it():
     """k*h carries rounding (7 x 0.1 = 0.7000000000000001): the message says 0.7 s."""
     error = FmuError("fmi2DoStep", 3, 7 * 0.1, 7, [])

@@ -5,15 +5,17 @@ logging on and a logger callback that keeps the FMU's own messages, and resets i
 runs, so a sweep pays for instantiation once. A run sets the parameters, initialises, then
 calls ``fmi2DoStep`` from t_k = k*h (computed from k, never accumulated) followed by one batched
 ``fmi2GetReal`` of every recorded output, which the FMU writes straight into a row of a block
-buffer. Sample k holds the outputs at the communication point t = k*h: sample 0 those after
+buffer; those calls are made from C (:mod:`.steps`, a chunk of steps of about a millisecond
+per call) where a C compiler is found, else from Python, with the same arguments either way.
+Sample k holds the outputs at the communication point t = k*h: sample 0 those after
 initialisation, sample k+1 those after step k, so a run of n steps gives n + 1 samples. They
 reach the sink a block at a time, ``sink(first_sample, outputs)``, with ``outputs`` a
 (samples, outputs) float64 view valid only during the call: one Python call and one
 vectorised encode per block instead of per step. A block is handed over when it
 is full or when ``max_block_wall_s`` of wall time has passed, so a slow FMU still streams.
 
-A run stops early, after the current step, when its ``stop`` event is set (the CLI sets it from
-SIGINT/SIGTERM); an FMU that returns discard, error or fatal ends it with :class:`FmuError`,
+A run stops early, after the current step (of the chunk in C: within about a millisecond),
+when its ``stop`` event is set (the CLI sets it from SIGINT/SIGTERM); an FMU that returns discard, error or fatal ends it with :class:`FmuError`,
 which carries the FMU's log messages, after the samples of the completed steps have reached
 the sink.
 """
@@ -52,8 +54,12 @@ from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription, ModelVariable
 
 from railride.errors import UserError
+from railride.fmi.steps import load as load_steps
 from railride.files import check_input_file, quote
 from railride_model.parameters import as_typed
+
+#: the call that failed in a chunk of steps in C, by steps.c's code
+_STEP_CALLS = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
 
 #: FMI 2.0 status codes, as fmpy and the FMU's logger report them
 STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -444,12 +450,19 @@ class FmuRunner:
         for function in (do_step, get_real, set_real):
             function.restype = c_int
         component, step, true = c_void_p(slave.component), c_double(h), c_int(fmi2True)
-        in_refs, n_in, _, in_row = feed if feed is not None else (None, 0, None, None)
+        in_refs, n_in, in_values, in_row = feed if feed is not None else (None, 0, None, None)
         refs, n_refs = self._output_refs, c_size_t(len(self._output_refs))
         n_in_c = c_size_t(n_in)
         rows, block = self._rows, self._block
         rows_per_block, max_wall = len(rows), self.max_block_wall_s
         is_set, clock = stop.is_set, time.monotonic
+        # the steps in C (steps.c), a chunk per call, where a C compiler is found
+        c_steps = load_steps()
+        if c_steps is not None:
+            functions = [cast(f, c_void_p) for f in (do_step, get_real, set_real)]
+            inputs = None if in_values is None else in_values.ctypes.data_as(POINTER(c_double))
+            failed, failed_status = c_int(0), c_int(0)
+        chunk = 1
         k = first = row = 0
         deadline = clock() + max_wall
         try:
@@ -458,15 +471,30 @@ class FmuRunner:
                 raise FMICallException("fmi2GetReal", status)
             row = 1
             while k < n_steps and not is_set():
-                # the inputs at t_k, held by the FMU over the step from t_k
-                if n_in and (status := set_real(component, in_refs, n_in_c, in_row(k))) > fmi2Warning:
-                    raise FMICallException("fmi2SetReal", status)
-                if (status := do_step(component, c_double(k * h), step, true)) > fmi2Warning:
-                    raise FMICallException("fmi2DoStep", status)
-                if (status := get_real(component, refs, n_refs, rows[row])) > fmi2Warning:
-                    raise FMICallException("fmi2GetReal", status)
-                k += 1
-                row += 1
+                if c_steps is not None:
+                    count = min(chunk, n_steps - k, rows_per_block - row)
+                    started = clock()
+                    done = c_steps(*functions, component, k, count, h, refs, n_refs, rows[row],
+                                   in_refs, n_in_c, inputs, byref(failed), byref(failed_status))
+                    k += done
+                    row += done
+                    if failed.value:
+                        raise FMICallException(_STEP_CALLS[failed.value], failed_status.value)
+                    # chunks of about a millisecond: a stop or a block due by wall time waits
+                    # no longer than that
+                    chunk = min(2 * chunk, rows_per_block) if clock() - started < 1e-3 \
+                        else max(1, chunk // 2)
+                else:
+                    # the inputs at t_k, held by the FMU over the step from t_k
+                    if n_in and (status := set_real(component, in_refs, n_in_c,
+                                                    in_row(k))) > fmi2Warning:
+                        raise FMICallException("fmi2SetReal", status)
+                    if (status := do_step(component, c_double(k * h), step, true)) > fmi2Warning:
+                        raise FMICallException("fmi2DoStep", status)
+                    if (status := get_real(component, refs, n_refs, rows[row])) > fmi2Warning:
+                        raise FMICallException("fmi2GetReal", status)
+                    k += 1
+                    row += 1
                 if row == rows_per_block or clock() >= deadline:
                     sink(first, block[:row])
                     first += row
