@@ -46,7 +46,6 @@ from fmpy.fmi2 import fmi2True, fmi2ValueReference
 
 from railride.errors import UserError
 from railride.files import check_output_file, is_write_error
-from railride.fmi.build import file_sha256
 from railride.fmi.runner import FmuError, FmuRunner, LogMessage, format_value, variable_unit
 from railride.fmi.simulate import (EXIT_FMU_ERROR, EXIT_INTERRUPTED, EXIT_OK, _versions,
                                    log_bytes)
@@ -426,7 +425,7 @@ def _write_metadata(log: RideLogWriter, system: SspSystem, members: list[_Member
         md = m.runner.model_description
         components[m.name] = f"{next(c.source for c in system.components if c.name == m.name)}"
         components[f"{m.name}.guid"] = md.guid
-        components[f"{m.name}.sha256"] = file_sha256(m.runner.fmu_path)
+        components[f"{m.name}.sha256"] = m.runner.sha256
         components[f"{m.name}.model_name"] = md.modelName
         for name, value in m.runner.parameter_values(m.parameters).items():
             parameters[f"{m.name}.{name}"] = format_value(m.runner.parameters[name], value)

@@ -54,6 +54,7 @@ from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription, ModelVariable
 
 from railride.errors import UserError
+from railride.fmi.build import file_sha256
 from railride.fmi.steps import load as load_steps
 from railride.files import check_input_file, quote
 from railride_model.parameters import as_typed
@@ -302,6 +303,8 @@ class FmuRunner:
         self._rows = [cast(base + i * self._block.strides[0], POINTER(c_double))
                       for i in range(len(self._block))]
         self._owns_unzip_dir = unzip_dir is None
+        #: SHA-256 of the FMU file that the runner extracted and runs (hex), for the logs
+        self.sha256 = file_sha256(self.fmu_path)
         self._unzip_dir = str(extract(str(self.fmu_path), unzipdir=unzip_dir))
         self._slave: FMU2Slave | None = None
         self._callbacks = self._make_callbacks()

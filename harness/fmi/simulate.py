@@ -28,7 +28,7 @@ from railride.carbody import CARBODY_OPTIONS, check_carbody_value
 from railride.errors import Interrupted, RunError, UserError
 from railride.files import check_output_file, is_write_error
 from railride.limits import check_disk_space
-from railride.fmi.build import ensure_fmu, file_sha256
+from railride.fmi.build import ensure_fmu
 from railride.fmi.runner import FmuError, FmuRunner, LogMessage, format_value
 from railride.interrupts import stop_on_signals
 from railride.track import check_spectrum_flags
@@ -495,7 +495,7 @@ def _write_metadata(log: RideLogWriter, config: SimulationConfig, runner: FmuRun
         name: format_value(runner.parameters[name], value) for name, value in values.items()})
     md = runner.model_description
     log.add_metadata("railride.fmu", {
-        "guid": md.guid, "sha256": file_sha256(runner.fmu_path),
+        "guid": md.guid, "sha256": runner.sha256,
         "model_name": md.modelName, "generation_tool": md.generationTool or "",
         "generation_date": md.generationDateAndTime or "",
         "model_identifier": md.coSimulation.modelIdentifier})
