@@ -157,7 +157,8 @@ def test_no_comfort_leaves_the_channels_out(built_fmu, tmp_path, capsys):
 
 
 class StopAfter(threading.Event):
-    """A stop request that comes after ``n`` checks (the runner checks once per step)."""
+    """A stop request that comes after ``n`` checks (the runner's Python steps check once per
+    step; its steps in C once per chunk of a wall-clock length, which the tests disable)."""
 
     reason = "interrupted by SIGINT"
 
@@ -171,7 +172,10 @@ class StopAfter(threading.Event):
 
 
 def test_a_stopped_run_keeps_a_valid_prefix_of_its_comfort_channels(built_fmu, run_log,
-                                                                      tmp_path, capsys):
+                                                                      tmp_path, capsys,
+                                                                      monkeypatch):
+    # steps one by one, so that the stop comes after a given number of steps
+    monkeypatch.setattr("railride.fmi.runner.load_steps", lambda: None)
     out = tmp_path / "stopped.mcap"
     config = SimulationConfig(out=out, fmu=built_fmu, duration_s=30.0, sample_rate_hz=FS, seed=4)
     outcome = simulate(config, stop=StopAfter(int(17.3 * FS)))
