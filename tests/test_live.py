@@ -23,6 +23,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from railride.cli import main
+from railride.comfort.annotate import LIVE_BLOCK_S
 from railride.fmi.stub import build_stub_fmu
 from railride.log.live import LiveServer
 from railride.log.reader import read_log
@@ -39,13 +40,17 @@ def stub(tmp_path_factory):
 
 class Client(threading.Thread):
     """Connects, subscribes to every channel as it is advertised and keeps what it receives:
-    ``channels`` (id -> advertised channel) and ``messages`` (topic -> [(log time, payload)])."""
+    ``channels`` (id -> advertised channel), ``messages`` (topic -> [(log time, payload)]) and
+    ``arrivals`` ([(topic, log time, the server's time last broadcast before it)]), the server's
+    time being what Foxglove and Lichtblick stamp a live message with (its receiveTime)."""
 
     def __init__(self, url):
         super().__init__(daemon=True)
         # max_queue=None: the client's own reader never stops reading (no backpressure of ours)
         self.ws = connect(url, subprotocols=[SUBPROTOCOL], max_queue=None)
-        self.channels, self.messages = {}, {}
+        self.channels, self.messages, self.arrivals = {}, {}, []
+        self.server_time = None  # [ns]
+        self.capabilities = []
         self.first = threading.Event()
         self.start()
 
@@ -56,7 +61,9 @@ class Client(threading.Thread):
                     frame = self.ws.recv()
                     if isinstance(frame, str):
                         op = json.loads(frame)
-                        if op["op"] == "advertise":
+                        if op["op"] == "serverInfo":
+                            self.capabilities = op["capabilities"]
+                        elif op["op"] == "advertise":
                             for channel in op["channels"]:
                                 self.channels[channel["id"]] = channel
                                 self.messages.setdefault(channel["topic"], [])
@@ -70,7 +77,10 @@ class Client(threading.Thread):
                         subscription, log_time = struct.unpack_from("<IQ", frame, 1)
                         topic = self.channels[subscription]["topic"]
                         self.messages[topic].append((log_time, frame[13:]))
+                        self.arrivals.append((topic, log_time, self.server_time))
                         self.first.set()
+                    elif frame[0] == 0x02:  # Time: the server's clock [ns]
+                        self.server_time, = struct.unpack_from("<Q", frame, 1)
         except ConnectionClosed:
             pass
 
@@ -152,6 +162,40 @@ def test_client_receives_every_topic_in_order_as_logged(stub, tmp_path):
         assert received == messages[topic][start:], topic
     first = client.messages["/carbody/acceleration"][0][0]
     assert first < 2e9  # it connected within the first half of the run (2 s of 4) [ns]
+
+
+def test_messages_arrive_at_their_log_time_in_time_order_comfort_channels_included(stub, tmp_path):
+    out = tmp_path / "clock.mcap"
+    # 16 s at 100 Hz (three Wz records), 5 x real time: 3.2 s of wall time, then the delay
+    # (the live view runs about 10 s of log time behind: a 5 s comfort block, the runner's
+    # chunk of 2.56 s, the weighting's 0.64 s, half a Wz record) at the same pace
+    process, port = spawn("simulate", "--fmu", stub, "--out", out, "--duration-s", 16,
+                          "--sample-rate-hz", 100, "--realtime-factor", 5, "--quiet")
+    client = Client(f"ws://127.0.0.1:{port}")
+    finished(process)
+    client.join(timeout=30)
+    assert "time" in client.capabilities
+    messages, _ = logged(out)
+    # every message of every topic, the comfort channels (Wz per 5 s record among them) too
+    assert {t for t, received in client.messages.items() if received} == set(messages)
+    assert "/carbody/acceleration/wz_quality" in messages
+    for topic, received in client.messages.items():
+        start = messages[topic].index(received[0])
+        assert received == messages[topic][start:], topic
+    # each message after a broadcast of its own log time, which the app stamps it with (its
+    # receiveTime). Not always: foxglove-sdk sends the time and the messages on two queues
+    # and takes from either at random, so a hiccup (of this machine, or of this client: a
+    # backlog of messages behind a time broadcast) stamps a few rows early, as it does (e.g.
+    # 184 of 11 656 messages here, by 10-70 ms). Most land on their own time, and none is
+    # anywhere near the 5 s of the comfort blocks that came in bursts before
+    errors = [log_time - clock for _, log_time, clock in client.arrivals]
+    assert sum(e == 0 for e in errors) > len(errors) / 2
+    assert max(abs(e) for e in errors) < LIVE_BLOCK_S / 2 * 1e9
+    times = [log_time for _, log_time, _ in client.arrivals]
+    assert times == sorted(times)  # in log-time order across topics
+    live = read_log(out).metadata["railride.live"]
+    assert float(live["delay_s"]) > 5.0  # at least a comfort block behind [s]
+    assert live["messages_late"] == "0"
 
 
 def test_slow_client_does_not_hold_up_the_run_and_loses_messages(stub, tmp_path):

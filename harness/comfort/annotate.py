@@ -400,6 +400,17 @@ class LiveComfort:
             return None
         return cls(log, topic, command)
 
+    def lag_s(self, chunk_samples: int) -> float:
+        """The most log time its channels are written behind the latest sample logged [s], the
+        runner handing over at most ``chunk_samples`` at once: a block (closed at the end of a
+        chunk: up to :attr:`block` + ``chunk_samples`` - 1 samples), the weighting FIR's delay
+        (standards.FIR_DELAY_SAMPLES, held back to the next block) and half a Wz window (each
+        stamped at its window's midpoint). A live view runs this much behind the run
+        (:meth:`railride.log.live.LiveServer.hold_back`)."""
+        window_s = self.stream.window_s or self.stream.record_s
+        samples = self.block + chunk_samples - 1 + standards.FIR_DELAY_SAMPLES
+        return samples * self.log.step_size_s + window_s / 2
+
     def write_samples(self, first_sample: int, outputs: np.ndarray) -> None:
         """Log the samples (``RideLogWriter.write_samples``) and feed their accelerations."""
         self.log.write_samples(first_sample, outputs)

@@ -260,6 +260,8 @@ def cosimulate(ssp: str | Path, out: str | Path, *, duration_s: float | None = N
         out.parent.mkdir(parents=True, exist_ok=True)
         log = RideLogWriter(out, h, topics=topics, tap=tap)
         channels = LiveComfort.for_log(log, command) if comfort else None
+        if channels is not None and tap is not None:
+            tap.hold_back(channels.lag_s(BLOCK_SAMPLES))
         master = _Master(system, order, h, t0)
         try:
             log.start()

@@ -556,6 +556,11 @@ class FmuRunner:
         if self._owns_unzip_dir:
             shutil.rmtree(self._unzip_dir, ignore_errors=True)
 
+    @property
+    def block_samples(self) -> int:
+        """The most samples handed to the sink in one call [-]."""
+        return len(self._block)
+
     def __enter__(self) -> "FmuRunner":
         return self
 

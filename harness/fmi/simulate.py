@@ -433,6 +433,8 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
             log = RideLogWriter(config.out, config.step_size_s,
                                 start_time_ns=config.start_time_ns, tap=tap)
             comfort = LiveComfort.for_log(log, command) if config.comfort else None
+            if comfort is not None and tap is not None:
+                tap.hold_back(comfort.lag_s(runner.block_samples))
             try:
                 log.start()
                 error = None

@@ -5,21 +5,39 @@
 channel is written (the log's ``ros2msg`` schema, CDR encoding and channel metadata) and
 publishes every message as it is appended, in the same bytes, with the log time as the
 message's log time. Topics added during the run (the comfort channels of a simulate log) are
-advertised and published the same way. The server is foxglove-sdk's (``foxglove.start_server``,
-a Rust server on its own threads), which speaks the protocol's current subprotocol
-``foxglove.sdk.v1``.
+advertised and published the same way.
 
-Pacing: the tap publishes a row of messages when its log time is due, ``(t - t_first) /
+Clock: Foxglove and Lichtblick stamp a live message with the time it arrives (its
+``receiveTime``), not with the log time it carries, and plot it there: the wall clock, unless
+the server advertises the ``time`` capability and broadcasts its own clock, whose latest value
+then stamps what arrives. The tap advertises it and broadcasts the log time (the simulation
+time, [ns]) before the messages of each row, so that every message is received at its own log
+time. That needs the messages in log-time order across topics, and series computed from the
+samples (the comfort channels, in 5 s blocks) are written behind them: the tap holds the
+messages of subscribed channels back by ``delay_s`` of log time (:meth:`LiveServer.hold_back`,
+set by the run to the most its series lag, :meth:`railride.comfort.annotate.LiveComfort.lag_s`)
+and publishes, as each sample is written, the queued messages up to that much before it,
+merged by log time. The live view thus runs ``delay_s`` behind the simulation. At the end of
+the run the rest is published paced as before (a Ctrl-C: at once), the run's command returning
+``delay_s`` / factor later. A message written later than the delay allows (none from railride's
+own series) goes out at once, at the clock's time, and is counted in the record.
+
+The server is foxglove-sdk's (``foxglove.start_server``, a Rust server on its own threads),
+which speaks the protocol's current subprotocol ``foxglove.sdk.v1``.
+
+Pacing: the tap lets a row of samples be written when its log time is due, ``(t - t_first) /
 realtime_factor`` of wall time after the first one, and sleeps until then in the writer's
 thread, which is the simulation's: a run with ``--realtime-factor 1`` takes as long as it
-simulates. Rows whose time has passed (a series stamped behind the samples) go out at once; a
-set ``stop`` event (Ctrl-C) ends the pacing, so an interrupt is honoured after the current
-step as without ``--live``.
+simulates. A set ``stop`` event (Ctrl-C) ends the pacing, so an interrupt is honoured after the
+current step as without ``--live``.
 
 Clients: one that connects late gets the run from then on; messages go out only on the
-channels some client subscribed to (without a client the tap only paces). Publishing never
-waits for a client: foxglove-sdk queues at most ``backlog`` messages per client and, when the
-queue is full, drops that client's oldest message (other clients are not affected).
+channels some client subscribed to (without a client the tap only paces and queues nothing).
+Publishing never waits for a client: foxglove-sdk queues at most ``backlog`` messages per
+client and, when the queue is full, drops that client's oldest message (other clients are not
+affected); the time broadcasts go to a second queue of ``backlog`` frames per client, and a
+client that lets that one fill (one that reads nothing for ``backlog`` rows of log time: 33 s
+at 500 Hz) is disconnected by foxglove-sdk.
 foxglove-sdk 0.30 neither reports these drops nor counts them where a caller can read them (it
 logs "outbox for client ... full" at most every 30 s through the Rust log), so the
 ``railride.live`` record this tap adds at the end of the log gives, per client, the messages
@@ -32,11 +50,16 @@ frame, which one that reads nothing never does (:meth:`LiveServer.close` waits
 channel's advertisement to a connected client before it records the channel for that client
 (``ConnectedClient::advertise_channels``), so a client that subscribes at once to a channel
 created while it is connected (at the start of a run, or a series added during it) can be
-answered with a status "Unknown channel ID"; subscribing again works.
+answered with a status "Unknown channel ID"; subscribing again works. It sends a client's
+time broadcasts and messages from two queues, taking from either at random when both hold
+frames, so the order between a time and the messages that follow it is not kept (see
+:meth:`LiveServer._step`): a client that falls behind by a few rows gets them stamped a few
+rows early, until it catches up.
 """
 
 from __future__ import annotations
 
+import heapq
 import ipaddress
 import math
 import threading
@@ -138,7 +161,16 @@ class LiveServer:
         self._ids: dict[str, int] = {}  # topic -> channel id
         self._offered: dict[int, int] = {}  # client id -> messages offered to it
         self._origin: tuple[int, float] | None = None  # (log time [ns], wall time [s])
+        self.delay_s, self._delay_ns = 0.0, 0  # log time published behind the samples
+        # messages written, not yet published: [next log time [ns], sequence, entry], entry
+        # [log times [ns], [(channel's log, payloads (rows, bytes) copied)], next row]
+        self._queue: list[list] = []
+        self._sequence = 0
+        self._latest_ns = -1  # latest log time written [ns]
+        self._paced_ns = -1  # latest log time waited for [ns]
+        self._clock_ns = -1  # latest log time broadcast [ns]
         self.published = 0
+        self.late = 0  # messages written after their time was published
 
     @property
     def port(self) -> int:
@@ -159,7 +191,7 @@ class LiveServer:
             self._server = foxglove.start_server(
                 name="railride", host=self.host, port=self.requested_port,
                 context=self._context, server_listener=self._clients,
-                message_backlog_size=self.backlog)
+                capabilities=[foxglove.Capability.Time], message_backlog_size=self.backlog)
         except RuntimeError as exc:
             reason = str(exc).removeprefix("FoxgloveError: ")
             raise UserError(f"--live cannot serve on {self.host}:{self.requested_port}: "
@@ -199,6 +231,14 @@ class LiveServer:
             self._channels[topic.name] = channel
             self._ids[topic.name] = channel.id()
 
+    def hold_back(self, delay_s: float) -> None:
+        """Publish ``delay_s`` of log time behind the samples written [s]: the most a series of
+        the log is written behind them (set before the run's first message)."""
+        if not (delay_s >= 0 and math.isfinite(delay_s)):
+            raise ValueError(f"delay must be >= 0 and finite [s]; got {delay_s}")
+        self.delay_s = float(delay_s)
+        self._delay_ns = round(delay_s * 1e9)
+
     def append(self, topics: Sequence[LogTopic], times_ns: np.ndarray,
                payloads: Sequence[np.ndarray]) -> None:
         if self._server is None or not len(times_ns):
@@ -206,18 +246,71 @@ class LiveServer:
         self._count_offered([self._ids[t.name] for t in topics], len(times_ns))
         # only the channels a client subscribed to: without one, pacing is all the tap does
         channels = [self._channels[t.name].base for t in topics]
-        sinks = [(c.log, p) for c, p in zip(channels, payloads) if c.has_sinks()]
+        # copies: the writer's payload buffers are valid only during the call
+        sinks = [(c.log, p.copy()) for c, p in zip(channels, payloads) if c.has_sinks()]
         times = times_ns.tolist()
         if self._origin is None:
             self._origin = (times[0], time.monotonic())
-        if not sinks:
+        if sinks:
+            if times[0] < self._clock_ns:
+                self.late += sum(t < self._clock_ns for t in times) * len(sinks)
+            heapq.heappush(self._queue, [times[0], self._sequence, [times, sinks, 0]])
+            self._sequence += 1
+        if times[-1] <= self._latest_ns:  # a series behind the samples: what is due goes out
+            self._publish_until(self._latest_ns - self._delay_ns)
+        elif not self._queue:
             self._wait_until(times[-1])
-            return
-        for i, t in enumerate(times):
-            self._wait_until(t)
-            for log, payload in sinks:
-                log(payload[i].tobytes(), t)
-        self.published += len(times) * len(sinks)
+            self._latest_ns = self._paced_ns = times[-1]
+        else:  # samples: each row paced, and what is due behind it published
+            for t in times:
+                if t > self._latest_ns:
+                    self._latest_ns = t
+                    self._step(t, t - self._delay_ns)
+
+    def _step(self, due_ns: int, horizon_ns: int) -> None:
+        """Wait until the log time ``due_ns`` is due and publish the queue up to ``horizon_ns``.
+
+        foxglove-sdk sends the time on a client's control queue and messages on its data queue,
+        and takes from either at random when both hold frames: a time broadcast just before
+        the messages of its row can go out after them, and stamp them with the row before. So
+        the time of the next row due is broadcast halfway through the wait, apart from the
+        messages of the rows before and after it (when paced)."""
+        queue = self._queue
+        if queue and self._clock_ns < queue[0][0] <= horizon_ns:
+            self._wait_until((self._paced_ns + due_ns) // 2)
+            self._server.broadcast_time(queue[0][0])
+            self._clock_ns = queue[0][0]
+        self._wait_until(due_ns)
+        self._paced_ns = due_ns
+        self._publish_until(horizon_ns)
+
+    def _publish_until(self, horizon_ns: int) -> None:
+        """Publish the queued messages with log times up to ``horizon_ns``, in log-time order,
+        each row after a broadcast of its log time."""
+        queue, server = self._queue, self._server
+        while queue and queue[0][0] <= horizon_ns:
+            head = heapq.heappop(queue)
+            times, sinks, i = head[2]
+            limit = min(horizon_ns, queue[0][0]) if queue else horizon_ns
+            first = i
+            while i < len(times) and times[i] <= limit:
+                t = times[i]
+                if t > self._clock_ns:
+                    server.broadcast_time(t)
+                    self._clock_ns = t
+                for log, payload in sinks:
+                    log(payload[i].tobytes(), t)
+                i += 1
+            self.published += (i - first) * len(sinks)
+            if i < len(times):
+                head[0], head[2][2] = times[i], i
+                heapq.heappush(queue, head)
+
+    def _drain(self) -> None:
+        """Publish what is queued, paced as if the samples went on (a set ``stop``: at once)."""
+        while self._queue and self._server is not None:
+            t = self._queue[0][0]
+            self._step(max(t + self._delay_ns, self._paced_ns), t)
 
     def _wait_until(self, log_time_ns: int) -> None:
         """Sleep until ``log_time_ns`` is due, unless unpaced or stopped."""
@@ -236,6 +329,7 @@ class LiveServer:
                     self._offered[client] = self._offered.get(client, 0) + n * rows
 
     def finish(self, log: RideLogWriter) -> None:
+        self._drain()
         log.add_metadata("railride.live", self.record())
 
     def record(self) -> dict[str, str]:
@@ -245,8 +339,14 @@ class LiveServer:
         record = {
             "url": self.url, "host": self.host, "port": str(self.port),
             "realtime_factor": repr(self.realtime_factor),
+            "delay_s": f"{self.delay_s:.9g}",
+            "delay": ("the live view runs delay_s of log time behind the simulation, so that the "
+                      "comfort channels, computed in 5 s blocks, arrive at their own times: the "
+                      "server broadcasts the log time as its clock (the time capability) before "
+                      "the messages of that time"),
             "backlog_messages": str(self.backlog),
             "messages_published": str(self.published),  # to at least one client
+            "messages_late": str(self.late),  # written after their time was broadcast
             "clients": str(len(seen)),
             "dropped": DROPS_NOT_REPORTED.format(version=version("foxglove-sdk"),
                                                  backlog=self.backlog),

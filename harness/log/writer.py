@@ -328,6 +328,10 @@ class LogTap(Protocol):
         """Rows just appended: their log times (rows,) uint64 [ns] and, per topic, the CDR
         payloads of its messages (rows, bytes) uint8, valid during the call."""
 
+    def hold_back(self, delay_s: float) -> None:
+        """Series will be written up to ``delay_s`` of log time behind the latest sample (a
+        run's comfort channels) [s]; called before the first message, if at all."""
+
     def finish(self, log: "RideLogWriter") -> None:
         """Called as the log is finished, before its last chunk and summary; may add metadata
         (called again if finishing is retried after a write error)."""
