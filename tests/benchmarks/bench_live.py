@@ -4,7 +4,9 @@
    missing) for ``--rate-s`` simulated seconds at ``--realtime-factor 1`` and 500 Hz, watched by
    one WebSocket client subscribed to every topic; prints the messages and the bytes (WebSocket
    frames: opcode, subscription id, log time, CDR payload) it received per wall second over the
-   span from its first message to its last.
+   span from its first message to its last, and how many of them arrived right after a time
+   broadcast of their own log time (the time the app stamps them with), and the largest gap
+   between the two.
 2. The cost: the same simulation for ``--cost-s`` simulated seconds, without ``--live`` and with
    ``--live --realtime-factor inf`` (unpaced, no client; then with one client), each
    ``--repeat`` times alternately; prints the medians of the run's own wall time (its "in X s"
@@ -60,8 +62,9 @@ class Counter(threading.Thread):
         super().__init__(daemon=True)
         self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
                           max_queue=None)
-        self.messages = self.bytes = 0
-        self.first = self.last = None
+        self.messages = self.bytes = self.on_time = 0
+        self.first = self.last = self.clock = None
+        self.worst_s = 0.0  # largest |log time - server time| of a message [s]
         self.start()
 
     def run(self):
@@ -75,6 +78,13 @@ class Counter(threading.Thread):
                             self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                                 {"id": c["id"], "channelId": c["id"]} for c in op["channels"]]}))
                         continue
+                    if frame[0] == 0x02:  # Time: the server's clock [ns]
+                        self.clock = int.from_bytes(frame[1:9], "little")
+                        continue
+                    log_time = int.from_bytes(frame[5:13], "little")
+                    if self.clock is not None:
+                        self.on_time += log_time == self.clock
+                        self.worst_s = max(self.worst_s, abs(log_time - self.clock) * 1e-9)
                     now = time.monotonic()
                     self.first = self.first or now
                     self.last = now
@@ -125,7 +135,9 @@ def main() -> None:
         span = client.last - client.first
         print(f"rate at 1 x real time, 500 Hz, {args.rate_s:g} s: {client.messages} messages in "
               f"{span:.2f} s: {client.messages / span:,.0f} messages/s, "
-              f"{client.bytes / span / 1e6:.3f} MB/s")
+              f"{client.bytes / span / 1e6:.3f} MB/s; {client.on_time} "
+              f"({client.on_time / client.messages:.1%}) at their own log time, the others "
+              f"within {client.worst_s * 1e3:.0f} ms")
 
         times: dict[str, list[float]] = {"plain": [], "live, no client": [],
                                          "live, one client": []}
