@@ -2,7 +2,9 @@
 
 A WebSocket client (``websockets``, speaking the protocol's JSON advertise/subscribe and binary
 Message Data frames) watches runs of the scripted stub FMU: it receives every topic's messages
-in order, with the log's schemas, log times and payloads; a client that never reads holds up
+in order, with the log's schemas, log times and payloads, each after the server's broadcast of
+its log time as the clock (Foxglove's time capability), in log-time order across topics, the
+comfort channels included; a client that never reads holds up
 neither the run nor the command's exit, and loses messages; the log is the plain run's; the
 port is free again after the run and after SIGINT; a port in use is one line and exit 2.
 """
@@ -132,7 +134,8 @@ def logged(path):
 
 def test_client_receives_every_topic_in_order_as_logged(stub, tmp_path):
     out = tmp_path / "live.mcap"
-    # 4 s at 2 x real time: 2 s of wall time, 3500 messages/s, which a Python client keeps up with
+    # 4 s at 2 x real time: 2 s of wall time, then the 8.1 s the live view runs behind in 4 s,
+    # 3500 messages/s, which a Python client keeps up with
     process, port = spawn("simulate", "--fmu", stub, "--out", out, "--duration-s", 4,
                           "--realtime-factor", 2, "--quiet")
     client = Client(f"ws://127.0.0.1:{port}")
