@@ -1,12 +1,13 @@
 """`--live`: a run served over the Foxglove WebSocket protocol as it logs (railride.log.live).
 
 A WebSocket client (``websockets``, speaking the protocol's JSON advertise/subscribe and binary
-Message Data frames) watches runs of the scripted stub FMU: it receives every topic's messages
-in order, with the log's schemas, log times and payloads, each after the server's broadcast of
-its log time as the clock (Foxglove's time capability), in log-time order across topics, the
-comfort channels included; a client that never reads holds up
-neither the run nor the command's exit, and loses messages; the log is the plain run's; the
-port is free again after the run and after SIGINT; a port in use is one line and exit 2.
+Message Data and Time frames) watches runs of the scripted stub FMU: it receives every topic's
+messages in order, with the log's schemas, log times and payloads, in log-time order across
+topics, the comfort channels included, and (but for the few that foxglove-sdk's two queues
+reorder) each just after the server's clock broadcast of its log time, which the app stamps it
+with; a client that never reads holds up neither the run nor the command's exit, and loses
+messages; the log is the plain run's; the port is free again after the run and after SIGINT;
+a port in use is one line and exit 2.
 """
 
 import json
