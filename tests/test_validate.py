@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib import image
 
 from railride.studies import reference
 from railride.studies import validate
@@ -135,10 +136,10 @@ def test_command_refuses_a_run_shorter_than_one_record(capsys):
 
 
 def test_the_transient_figure_does_not_draw_the_arithmetics_rounding(results, tmp_path):
-    """Two renders of the figure are the same bytes, and so is a render of differences moved
-    by a few units of rounding (4e-16 of the RMS: what another BLAS kernel, summation order or
-    machine gives the two simulations): the figure shows the transient, not the last bits of
-    its zero crossings."""
+    """Two renders of the figure are the same bytes, and a render of differences moved by a few
+    units of rounding (4e-16 of the RMS: what another BLAS kernel, summation order or machine
+    gives the two simulations) the same picture: the figure shows the transient, not the last
+    bits of its zero crossings (drawn sample by sample, those dips moved whole lines)."""
     first = validate.write_transient_plot(results, tmp_path / "a.png").read_bytes()
     assert validate.write_transient_plot(results, tmp_path / "b.png").read_bytes() == first
     rng = np.random.default_rng(0)
@@ -148,4 +149,11 @@ def test_the_transient_figure_does_not_draw_the_arithmetics_rounding(results, tm
         return replace(tr, difference_m_s2=tr.difference_m_s2 + noise)
 
     moved = [replace(r, transient=rounded(r.transient)) for r in results]
-    assert validate.write_transient_plot(moved, tmp_path / "c.png").read_bytes() == first
+    a = image.imread(tmp_path / "a.png")
+    c = image.imread(validate.write_transient_plot(moved, tmp_path / "c.png"))
+    # a peak moved by 4e-16 of the RMS moves its point by some 1e-6 of a pixel, which can still
+    # tip the antialiasing of a pixel it crosses by one level (1/255; 6 of 588 000 pixels here);
+    # a drawn dip of rounding would change whole columns of pixels by many levels
+    differ = np.abs(a - c).max(axis=-1)
+    assert differ.max() <= 1.5 / 255
+    assert np.count_nonzero(differ) <= 1e-4 * differ.size
