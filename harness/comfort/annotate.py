@@ -363,34 +363,85 @@ class Annotator:
 LIVE_BLOCK_S = 5.0
 
 
+class RunFeed:
+    """The accelerations of one topic of a run's outputs, fed to an
+    :class:`~railride.comfort.analysis.IndexStream` block by block as the run hands them over.
+
+    A runner's sink (:meth:`write_samples`, as ``RideLogWriter.write_samples``: columns in
+    :func:`~railride.log.writer.output_names` order of ``topics``, sample k at log time
+    ``start_time_ns`` + k*h): every :data:`LIVE_BLOCK_S` of samples (the first block as soon as
+    the sample rate can be known) the topic's columns go to ``stream`` with the log times a log
+    would give them.  :meth:`analysis` ends the stream and gives its report, the same as
+    :func:`~railride.comfort.analysis.analyse` gives on the log of the run (to rounding: only the
+    block boundaries differ).  Behind :class:`LiveComfort` and a sweep's points without a log.
+    """
+
+    def __init__(self, stream: IndexStream, topics, topic: str, step_size_s: float,
+                 start_time_ns: int = 0):
+        self.stream = stream
+        self.topic = topic
+        names = [t.name for t in topics]
+        i = names.index(topic)
+        first = sum(len(t.fields) for t in topics[:i])
+        self.columns = slice(first, first + len(topics[i].fields))
+        self.fields = [f.name for f in topics[i].fields]
+        self.step_size_s = step_size_s
+        self.start_time_ns = int(start_time_ns)
+        self.block = max(1, math.ceil(LIVE_BLOCK_S / step_size_s))
+        self._pending: list[np.ndarray] = []
+        self._pending_n = 0
+        self._first = 0  # sample index of the first pending one
+        self.fed = 0  # samples handed to the stream
+
+    def write_samples(self, first_sample: int, outputs: np.ndarray) -> None:
+        """Take the next rows of the run's outputs (samples, columns) and feed full blocks."""
+        if not self._pending_n:
+            self._first = first_sample
+        self._pending.append(outputs[:, self.columns].T.copy())
+        self._pending_n += len(outputs)
+        # the first block as soon as the sample rate can be known (3 samples): a listener's
+        # channels are created then, at the start of the run, where a live client (--live)
+        # subscribes to them before their first message
+        if self._pending_n >= (self.block if self.stream.groups else 3):
+            self.flush()
+
+    def flush(self) -> None:
+        """Feed the samples held back."""
+        if not self._pending_n:
+            return
+        x = np.concatenate(self._pending, axis=1)
+        self._pending, self._pending_n = [], 0
+        t_ns = (log_times_ns(self._first, x.shape[1], self.step_size_s)
+                + np.uint64(self.start_time_ns)).astype(np.int64)
+        self.fed += x.shape[1]
+        self.stream.feed(self.fields, t_ns, x)
+
+    def analysis(self):
+        """Feed the rest, end the stream and give its report (raises UserError as
+        :meth:`~railride.comfort.analysis.IndexStream.analysis` does)."""
+        self.flush()
+        self.stream.end()
+        return self.stream.analysis(f"{self.topic}.", self.topic, self.fed)
+
+
 class LiveComfort:
     """The comfort channels of /carbody/acceleration in a run's own log, computed as it runs.
 
     A sink for the runner in place of ``log.write_samples`` (:meth:`write_samples`, same
-    arguments): each block goes to the log, and every :data:`LIVE_BLOCK_S` of samples (the
-    first block at once) the accelerations go through the same :class:`~railride.comfort.analysis.IndexStream` and
-    :class:`Annotator` as ``railride wz --annotate`` (default options), whose series go into the
-    same log through the same writer. :meth:`finish`, on the way out of any run that ends with
-    a log (complete, stopped, FMU error), computes the rest and writes the report's record.
+    arguments): each block goes to the log, and its accelerations through a :class:`RunFeed` to
+    the same :class:`~railride.comfort.analysis.IndexStream` and :class:`Annotator` as
+    ``railride wz --annotate`` (default options), whose series go into the same log through the
+    same writer. :meth:`finish`, on the way out of any run that ends with a log (complete,
+    stopped, FMU error), computes the rest and writes the report's record.
 
     Build it with :meth:`for_log`, which gives None for a log without the topic.
     """
 
     def __init__(self, log: RideLogWriter, topic: str, command: str = ""):
         self.log = log
-        self.topic = topic
-        names = [t.name for t in log.topics]
-        i = names.index(topic)
-        first = sum(len(t.fields) for t in log.topics[:i])
-        self.columns = slice(first, first + len(log.topics[i].fields))
-        self.fields = [f.name for f in log.topics[i].fields]
         self.annotator = Annotator(log, log.path, command)
-        self.stream = IndexStream(listener=self.annotator.listener(f"{topic}.", topic))
-        self.block = max(1, math.ceil(LIVE_BLOCK_S / log.step_size_s))
-        self._pending: list[np.ndarray] = []
-        self._pending_n = 0
-        self._first = 0  # sample index of the first pending one
-        self._fed = 0
+        self.feed = RunFeed(IndexStream(listener=self.annotator.listener(f"{topic}.", topic)),
+                            log.topics, topic, log.step_size_s, log.start_time_ns)
 
     @classmethod
     def for_log(cls, log: RideLogWriter, command: str = "",
@@ -403,45 +454,27 @@ class LiveComfort:
     def lag_s(self, chunk_samples: int) -> float:
         """The most log time its channels are written behind the latest sample logged [s], the
         runner handing over at most ``chunk_samples`` at once: a block (closed at the end of a
-        chunk: up to :attr:`block` + ``chunk_samples`` - 1 samples), the weighting FIR's delay
-        (standards.FIR_DELAY_SAMPLES, held back to the next block) and half a Wz window (each
-        stamped at its window's midpoint). A live view runs this much behind the run
+        chunk: up to :attr:`RunFeed.block` + ``chunk_samples`` - 1 samples), the weighting FIR's
+        delay (standards.FIR_DELAY_SAMPLES, held back to the next block) and half a Wz window
+        (each stamped at its window's midpoint). A live view runs this much behind the run
         (:meth:`railride.log.live.LiveServer.hold_back`)."""
-        window_s = self.stream.window_s or self.stream.record_s
-        samples = self.block + chunk_samples - 1 + standards.FIR_DELAY_SAMPLES
+        stream = self.feed.stream
+        window_s = stream.window_s or stream.record_s
+        samples = self.feed.block + chunk_samples - 1 + standards.FIR_DELAY_SAMPLES
         return samples * self.log.step_size_s + window_s / 2
 
     def write_samples(self, first_sample: int, outputs: np.ndarray) -> None:
         """Log the samples (``RideLogWriter.write_samples``) and feed their accelerations."""
         self.log.write_samples(first_sample, outputs)
-        if not self._pending_n:
-            self._first = first_sample
-        self._pending.append(outputs[:, self.columns].T.copy())
-        self._pending_n += len(outputs)
-        # the first block as soon as the sample rate can be known (3 samples): the channels
-        # are created then, at the start of the run, where a live client (--live) subscribes to
-        # them before their first message
-        if self._pending_n >= (self.block if self.stream.groups else 3):
-            self._flush()
-
-    def _flush(self) -> None:
-        if not self._pending_n:
-            return
-        x = np.concatenate(self._pending, axis=1)
-        self._pending, self._pending_n = [], 0
-        t_ns = self.log.sample_times_ns(self._first, x.shape[1]).astype(np.int64)
-        self._fed += x.shape[1]
-        self.stream.feed(self.fields, t_ns, x)
+        self.feed.write_samples(first_sample, outputs)
 
     def finish(self, stop_reason: str | None = None) -> None:
         """Compute the rest of the channels and write the report's record; ``stop_reason``:
         why the run stopped early (None: it completed)."""
-        self._flush()
-        self.stream.end()
         run = ("complete" if stop_reason is None else
                f"stopped early ({stop_reason}): the indices cover the samples logged")
         try:
-            analysis = self.stream.analysis(f"{self.topic}.", self.topic, self._fed)
+            analysis = self.feed.analysis()
         except UserError as exc:
             self.annotator.write_indices(None, run=run, no_report=str(exc))
             return
