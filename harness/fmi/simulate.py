@@ -5,7 +5,8 @@
 the FMU at the fixed step h = 1/fs, writes every step as it completes (topics and metadata:
 :mod:`railride.log.writer`) with the comfort channels of /carbody/acceleration computed as it
 goes (:class:`railride.comfort.annotate.LiveComfort`, unless ``comfort`` is off) and finishes
-the log whatever happens (FMU error, interrupt).
+the log whatever happens (FMU error, interrupt). :func:`run_samples` runs the same way into a
+sink of the caller's instead of a log (a sweep's points whose log is not kept).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from railride.errors import Interrupted, RunError, UserError
 from railride.files import check_output_file, is_write_error
 from railride.limits import check_disk_space
 from railride.fmi.build import ensure_fmu
-from railride.fmi.runner import FmuError, FmuRunner, LogMessage, format_value
+from railride.fmi.runner import FmuError, FmuRunner, LogMessage, Sink, format_value
 from railride.interrupts import stop_on_signals
 from railride.track import check_spectrum_flags
 from railride.track.profile import INPUT_NAMES, AxleInputs, Profile
@@ -223,7 +224,8 @@ def check_sample_rate(fs: float, what: str = "sample rate") -> float:
     return float(fs)
 
 
-def _check_run(config: SimulationConfig) -> None:
+def _check_run(config: SimulationConfig, logged: bool = True) -> None:
+    """Refuse what cannot run (UserError); ``logged``: also the log, ``config.out``."""
     fs, duration = check_sample_rate(config.sample_rate_hz), config.duration_s
     if not (math.isfinite(duration) and duration > 0):
         raise UserError(f"duration must be positive and finite [s]; got {duration:g}")
@@ -238,10 +240,11 @@ def _check_run(config: SimulationConfig) -> None:
     if not duration >= config.step_size_s:
         raise UserError(f"duration must last at least one step of {config.step_size_s:g} s [s]; "
                         f"got {duration:g}")
-    check_output_file(config.out, "--out", kind="mcap", inputs=_inputs(config, config.fmu))
-    check_disk_space(Path(config.out).parent, log_bytes(duration, fs),
-                     f"a log of {duration:g} s at {fs:g} Hz",
-                     "simulate a shorter duration or write the log elsewhere")
+    if logged:
+        check_output_file(config.out, "--out", kind="mcap", inputs=_inputs(config, config.fmu))
+        check_disk_space(Path(config.out).parent, log_bytes(duration, fs),
+                         f"a log of {duration:g} s at {fs:g} Hz",
+                         "simulate a shorter duration or write the log elsewhere")
     if config.speed_kmh is not None:
         check_speed_kmh(config.speed_kmh, "--speed-kmh")
     if config.track_a is not None and not (math.isfinite(config.track_a)
@@ -425,10 +428,7 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
         with _open_runner(config, runner, on_log) as runner:
             check_output_file(config.out, "--out", kind="mcap",
                               inputs=_inputs(config, runner.fmu_path))
-            _check_units(runner)
-            overrides = resolve_parameters(config, runner)
-            values = runner.parameter_values(overrides)
-            config, inputs = _profile_inputs(config, values)
+            config, overrides, values, inputs = _prepare(config, runner)
             config.out.parent.mkdir(parents=True, exist_ok=True)
             log = RideLogWriter(config.out, config.step_size_s,
                                 start_time_ns=config.start_time_ns, tap=tap)
@@ -437,36 +437,19 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
                 tap.hold_back(comfort.lag_s(runner.block_samples))
             try:
                 log.start()
-                error = None
                 with _progress_bar(progress, config) as advance:
                     _write_metadata(log, config, runner, values, command)
-                    try:
-                        result = runner.run(config.n_steps, config.step_size_s,
-                                            (comfort or log).write_samples, parameters=overrides,
-                                            stop=stop, progress=advance, inputs=inputs)
-                    except FmuError as exc:
-                        error = exc
-                if error is not None:
-                    reason = str(error)
-                elif result.interrupted:
-                    reason = getattr(stop, "reason", "interrupted by a stop request")
-                else:
-                    reason = None
+                    result, error, reason = _steps(runner, config, (comfort or log).write_samples,
+                                                   overrides, stop, inputs, advance)
                 if comfort is not None:
                     comfort.finish(reason)
                 if error is not None:
                     log.add_metadata("railride.stop", _stop_record(error.time_s, error.steps,
                                                                    reason))
-                    outcome = SimulationOutcome(config.out, error.steps, config.step_size_s,
-                                                time.monotonic() - started, reason, error)
                 elif reason is not None:
                     log.add_metadata("railride.stop", _stop_record(result.end_time_s,
                                                                    result.steps, reason))
-                    outcome = SimulationOutcome(config.out, result.steps, config.step_size_s,
-                                                result.wall_s, reason)
-                else:
-                    outcome = SimulationOutcome(config.out, result.steps, config.step_size_s,
-                                                result.wall_s)
+                outcome = _outcome(config, started, result, error, reason)
                 log.finish()
                 return outcome
             except BaseException as exc:
@@ -487,6 +470,61 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
                         else f"{type(exc).__name__}: {exc}"))
                     log.finish()
                 raise
+
+
+def run_samples(config: SimulationConfig, sink: Sink, *, stop: threading.Event | None = None,
+                command: str = "", runner: FmuRunner | None = None
+                ) -> tuple[SimulationOutcome, dict[str, str]]:
+    """Run the FMU as :func:`simulate` does, handing every block to ``sink`` instead of a log.
+
+    ``sink(first_sample, outputs)`` receives the runner's blocks, columns in
+    :func:`output_names` order (as ``RideLogWriter.write_samples``); no file is written, and
+    ``config.out`` is neither checked nor used (the outcome carries it). Returns the outcome and
+    the "railride.run" record the run's log would carry. User errors raise before the run; an
+    FMU error or a stop (``stop``, or SIGINT and SIGTERM without one) ends it early, which the
+    outcome says. ``runner`` as for :func:`simulate`.
+    """
+    started = time.monotonic()
+    _check_run(config, logged=False)
+    with (stop_on_signals() if stop is None else nullcontext(stop)) as stop:
+        with _open_runner(config, runner, None) as runner:
+            config, overrides, values, inputs = _prepare(config, runner)
+            run = _run_metadata(config, runner, values, command)
+            result, error, reason = _steps(runner, config, sink, overrides, stop, inputs)
+            return _outcome(config, started, result, error, reason), run
+
+
+def _prepare(config: SimulationConfig, runner: FmuRunner):
+    """The configuration (bounded by its profile), the FMU parameter overrides, all the
+    parameter values and the profile's inputs (or None) of a run on ``runner``; UserError."""
+    _check_units(runner)
+    overrides = resolve_parameters(config, runner)
+    values = runner.parameter_values(overrides)
+    config, inputs = _profile_inputs(config, values)
+    return config, overrides, values, inputs
+
+
+def _steps(runner: FmuRunner, config: SimulationConfig, sink: Sink,
+           overrides: Mapping[str, object], stop: threading.Event, inputs,
+           progress: Callable[[int], None] | None = None):
+    """Run the steps into ``sink``: the RunResult (None after an FMU error), the FmuError (or
+    None) and why the run ended early (None: it completed)."""
+    try:
+        result = runner.run(config.n_steps, config.step_size_s, sink, parameters=overrides,
+                            stop=stop, progress=progress, inputs=inputs)
+    except FmuError as exc:
+        return None, exc, str(exc)
+    reason = (getattr(stop, "reason", "interrupted by a stop request") if result.interrupted
+              else None)
+    return result, None, reason
+
+
+def _outcome(config: SimulationConfig, started: float, result, error: FmuError | None,
+             reason: str | None) -> SimulationOutcome:
+    if error is not None:
+        return SimulationOutcome(config.out, error.steps, config.step_size_s,
+                                 time.monotonic() - started, reason, error)
+    return SimulationOutcome(config.out, result.steps, config.step_size_s, result.wall_s, reason)
 
 
 def _profile_inputs(config: SimulationConfig, values: Mapping[str, object]):
