@@ -150,6 +150,49 @@ def test_a_point_gives_the_wz_of_simulate_then_wz(tiny, built_fmu, tmp_path, cap
         assert by_record[(speed, zeta, seed)]["status"] == "ok"
 
 
+def test_a_point_without_a_log_is_its_kept_log_analysed(client, built_fmu, tmp_path):
+    """Without --keep-logs a point is evaluated from the run's own samples, not from a log it
+    writes and reads back: the same record as the analysis of the point's kept log, and no file
+    left in the worker's scratch folder.
+
+    Same FMU run (one worker: its instance is reset between the runs), same samples (CDR stores
+    the float64 values exactly) and the same block-wise arithmetic; only the block boundaries
+    differ (the run's 5 s blocks against the reader's chunks), which may regroup additions:
+    1e-12 relative, the tolerance of one computation done two ways (measured: equal bit for
+    bit here and at 300 s and 500 Hz, since each record's spectrum sees the same samples
+    whatever the blocks); a lost or misplaced block is off by far more.
+    """
+    name = register_fmu(client, built_fmu)
+    worker = sorted(client.nthreads())[0]
+    # 30 s at 100 Hz: six 5 s blocks of the run, several chunks of the log
+    point = replace(TINY.points()[-1], duration_s=30.0)
+
+    def run(log_dir):
+        return client.submit(run_point, point, "k", plugin_name=name, log_dir=log_dir,
+                             workers=[worker], pure=False).result()
+
+    def scratch(dask_worker, name=name):
+        plugin = dask_worker.plugins[name]
+        return sorted(p.name for p in plugin.folder.iterdir()), plugin.runner.fmu_path.name
+
+    before = client.run(scratch, workers=[worker])[worker]
+    unlogged = run(None)
+    assert client.run(scratch, workers=[worker])[worker] == before  # the FMU and its folder only
+    (tmp_path / "logs").mkdir()
+    kept = run(str(tmp_path / "logs"))
+    assert unlogged["status"] == kept["status"] == "ok", (unlogged, kept)
+    assert unlogged["log"] is None and (tmp_path / kept["log"]).is_file()
+    assert [(w["point"], w["index"], w["method"]) for w in unlogged["wz"]] == \
+        [(w["point"], w["index"], w["method"]) for w in kept["wz"]]
+    for a, b in zip(unlogged["wz"], kept["wz"]):
+        assert a["wz"] == pytest.approx(b["wz"], rel=1e-12, abs=0)
+    # the parameters the run used, from the run's metadata as its log records it
+    assert unlogged["effective"] == kept["effective"]
+    assert unlogged["effective"]["zeta_secondary"] == pytest.approx(point.zeta_secondary,
+                                                                    rel=1e-14)
+    assert unlogged["warnings"] == kept["warnings"]
+
+
 def test_bending_frequency_is_a_grid_axis(client, built_fmu, tmp_path, capsys):
     """Each flexible point is `railride simulate --bending-frequency-hz F ...` then `railride wz`."""
     out = tmp_path / "bending"

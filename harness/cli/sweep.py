@@ -164,8 +164,7 @@ def _sweep(args: argparse.Namespace, stop: SignalStop):
         check_workers(args.workers)
     else:
         scheduler_address(args.scheduler)
-    fmu = check_sweep(sweep, args.out, fmu=args.fmu, keep_logs=args.keep_logs,
-                      workers=args.workers)
+    fmu = check_sweep(sweep, args.out, fmu=args.fmu, keep_logs=args.keep_logs)
     if stop.is_set():
         return None
     with dask_client(args.scheduler, args.workers) as client:

@@ -1,4 +1,4 @@
-"""Time-domain sweeps on dask.distributed: one full FMU run into MCAP and its Wz per grid point.
+"""Time-domain sweeps on dask.distributed: one full FMU run and its Wz per grid point.
 
 :class:`Sweep` is the grid, :func:`run_sweep` runs its points on a Dask client (a worker plugin
 ships the FMU and keeps one instance per worker), :class:`PointStore` keeps finished points for
@@ -25,7 +25,7 @@ import time
 import traceback
 import uuid
 from contextlib import ExitStack, contextmanager
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
@@ -35,7 +35,8 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 from railride import __version__
 from railride.carbody import CARBODY_OPTIONS, check_carbody_value
-from railride.comfort.analysis import DEFAULT_TOPIC, analyse
+from railride.comfort.analysis import DEFAULT_TOPIC, IndexStream, analyse
+from railride.comfort.annotate import RunFeed
 from railride.comfort.ride_index import INDICES, METHODS
 from railride.errors import UserError
 from railride.fmi.build import embedded_hash, ensure_fmu, file_sha256
@@ -47,11 +48,12 @@ from railride.fmi.simulate import (
     check_sample_rate,
     check_speed_kmh,
     log_bytes,
+    run_samples,
     simulate,
 )
 from railride.interrupts import SignalStop
 from railride.limits import check_disk_space
-from railride.log.writer import output_names
+from railride.log.writer import RIDE_TOPICS, output_names
 from railride_model.parameters import ParameterError
 from railride.track import check_spectrum_flags
 from railride_model.simulation import MAX_SEED
@@ -334,13 +336,18 @@ def fmu_hash(fmu: Path) -> str:
 
 # -- one point --------------------------------------------------------------------------------
 
-def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
-                   keep_log: bool = False, stop: threading.Event | None = None) -> dict:
-    """Run one point on an open FMU and measure Wz from its log; the point's store record.
+def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path | None = None,
+                   stop: threading.Event | None = None) -> dict:
+    """Run one point on an open FMU and measure its Wz; the point's store record.
 
-    The run is :func:`~railride.fmi.simulate.simulate` on ``runner`` into ``log`` and the analysis
-    :func:`~railride.comfort.analysis.analyse` of that log with the point's method and record length.
-    A failing point does not raise: its record has ``status`` "failed" and the ``error``.
+    With a ``log`` the run is :func:`~railride.fmi.simulate.simulate` on ``runner`` into it and
+    the analysis :func:`~railride.comfort.analysis.analyse` of that log, as a test engineer
+    would do them; the log is kept (also when the point fails). Without, no log is written: the run's accelerations go block by
+    block into the same analysis (:func:`~railride.fmi.simulate.run_samples` into a
+    :class:`~railride.comfort.annotate.RunFeed`), which gives the same record to rounding (only
+    the block boundaries differ) without writing and reading back the log. Either way with the
+    point's method and record length. A failing point does not raise: its record has
+    ``status`` "failed" and the ``error``.
 
     Parameters
     ----------
@@ -351,9 +358,7 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
     runner
         Open FMU instance; reset by the run, left open.
     log
-        Where the MCAP log goes.
-    keep_log
-        Keep the log after the analysis (also when the point fails).
+        Where the point's MCAP log goes; None for none.
     stop
         Set, it ends the run after the current step (the point fails, "run stopped"); without
         it SIGINT and SIGTERM do in the main thread (:func:`~railride.fmi.simulate.simulate`).
@@ -361,24 +366,33 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
     started = time.monotonic()
     record = {"key": key, "point": asdict(point), "status": "failed", "error": None, "wz": [],
               "warnings": [], "log": None, "railride": __version__}
+    command = f"railride sweep (point {key})"
+    config = point.simulation(log)
     try:
-        # a kept log carries its comfort channels; one that is removed after the analysis
-        # would only cost their computation
-        outcome = simulate(replace(point.simulation(log), comfort=keep_log), runner=runner,
-                           stop=stop, command=f"railride sweep (point {key})")
+        if log is not None:
+            outcome = simulate(config, runner=runner, stop=stop, command=command)
+            feed = run = None
+        else:
+            feed = RunFeed(IndexStream(method=point.method, record_s=point.record_s),
+                           RIDE_TOPICS, DEFAULT_TOPIC, config.step_size_s)
+            outcome, run = run_samples(config, feed.write_samples, runner=runner, stop=stop,
+                                       command=command)
         if outcome.error is not None:
             record["error"] = f"FMU error: {outcome.error}"
         elif outcome.stop_reason:
             record["error"] = (f"run stopped at t = {outcome.steps * outcome.step_size_s:g} s: "
                                f"{outcome.stop_reason}")
         else:
-            analysis = analyse(log, method=point.method, record_s=point.record_s)
+            if feed is None:
+                analysis = analyse(log, method=point.method, record_s=point.record_s)
+                run = analysis.metadata.get("railride.run", {})
+            else:
+                analysis = feed.analysis()
             by_name = {s["signal"]: s for s in analysis.signals}
             record["wz"] = [{"point": name, "index": index, "method": point.method,
                              "wz": by_name[f"{DEFAULT_TOPIC}.{name}"]["wz"][index]}
                             for name in CARBODY_POINTS for index in INDICES]
             record["warnings"] = analysis.warnings
-            run = analysis.metadata.get("railride.run", {})
             record["effective"] = {name: float(run[name]) if name in run else None
                                    for name in EFFECTIVE}
             record["status"] = "ok"
@@ -387,10 +401,8 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path,
     except Exception as exc:  # a bug must cost one point, not the sweep; the type says where
         record["error"] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
     finally:
-        if keep_log and log.exists():
+        if log is not None and log.exists():
             record["log"] = str(log)
-        else:
-            log.unlink(missing_ok=True)
     record["run_time_s"] = time.monotonic() - started
     return record
 
@@ -452,8 +464,7 @@ def run_point(point: SweepPoint, key: str, plugin_name: str, log_dir: str | None
     """Dask task: one point on the calling worker's FMU; its store record (never raises).
 
     ``log_dir`` keeps the log there, DIR/logs of a DIR the workers share with the client (the
-    record names it relative to DIR); ``None`` writes it to the worker's scratch folder and
-    deletes it after the analysis. ``call`` names the sweep, whose :func:`stop_points` ends the
+    record names it relative to DIR); ``None`` writes none. ``call names the sweep, whose :func:`stop_points` ends the
     run after its current step.
     """
     worker = get_worker()
@@ -461,11 +472,9 @@ def run_point(point: SweepPoint, key: str, plugin_name: str, log_dir: str | None
     if getattr(plugin, "runner", None) is None:
         raise RuntimeError(f"the FMU plugin {plugin_name} is not set up on worker "
                            f"{worker.address}")
-    keep = log_dir is not None
-    log = Path(log_dir) / point.log_name(key) if keep else plugin.folder / f"{key}.mcap"
+    log = None if log_dir is None else Path(log_dir) / point.log_name(key)
     with plugin.lock:
-        record = evaluate_point(point, key, plugin.runner, log, keep_log=keep,
-                                stop=plugin.stop_event(call))
+        record = evaluate_point(point, key, plugin.runner, log, stop=plugin.stop_event(call))
     if record["log"] is not None:
         record["log"] = f"{LOG_FOLDER}/{log.name}"  # relative to DIR, wherever DIR is mounted
     record["worker"] = worker.address
@@ -626,14 +635,13 @@ def _dask_configuration() -> Iterator[None]:
 
 
 def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = None,
-                keep_logs: bool = False, workers: int | None = None) -> Path:
+                keep_logs: bool = False) -> Path:
     """Everything that would fail every point, checked before a cluster starts; the FMU.
 
     The FMU (built first when it is the default one and missing or stale) must be a complete
     FMI 2.0 co-simulation archive with the outputs the log records; ``out_dir`` a folder that
-    can be written and holds no input, and the points of an earlier run that can be read; the
-    logs must fit on their file system (all of them in ``out_dir/logs`` with ``keep_logs``, else
-    one per worker in the temporary folder).
+    can be written and holds no input, and the points of an earlier run that can be read; with
+    ``keep_logs`` the logs must fit in ``out_dir/logs``.
     """
     out_dir = Path(out_dir)
     check_output_dir(out_dir, "--out", inputs=[("FMU", fmu)], names=OUTPUT_FILES)
@@ -646,14 +654,11 @@ def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = N
         raise UserError(f"FMU {fmu} lacks the outputs the log records ({', '.join(missing[:4])}"
                         f"{', ...' if len(missing) > 4 else ''}): a sweep runs the RailVehicle "
                         f"interface")
-    run_bytes = log_bytes(sweep.duration_s, sweep.sample_rate_hz)
     if keep_logs:
-        check_disk_space(out_dir / LOG_FOLDER, run_bytes * len(sweep.points()),
+        check_disk_space(out_dir / LOG_FOLDER,
+                         log_bytes(sweep.duration_s, sweep.sample_rate_hz) * len(sweep.points()),
                          f"--keep-logs for {len(sweep.points())} runs of {sweep.duration_s:g} s",
                          "keep fewer logs or shorten the runs")
-    else:
-        check_disk_space(Path(tempfile.gettempdir()), run_bytes * (workers or os.cpu_count() or 1),
-                         f"a log of {sweep.duration_s:g} s per worker", "shorten the runs")
     return fmu
 
 
