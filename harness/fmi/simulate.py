@@ -74,7 +74,7 @@ class SimulationConfig:
     Parameters
     ----------
     out
-        The MCAP log to write.
+        The MCAP log to write; None for :func:`run_samples`, which writes none.
     fmu
         The FMU; ``None`` for the default one, built when missing or stale.
     speed_kmh
@@ -118,7 +118,7 @@ class SimulationConfig:
         it.
     """
 
-    out: Path
+    out: Path | None
     fmu: Path | None = None
     speed_kmh: float | None = None
     duration_s: float = 300.0
@@ -154,11 +154,12 @@ class SimulationOutcome:
     """How a simulation ended and what it wrote.
 
     ``steps`` are the steps whose samples are in the log (after a write error, those that
-    reached the disk); ``stop_reason`` is None for a complete run; ``error`` is the FMU's error
+    reached the disk; of :func:`run_samples`, those its sink received); ``out`` is the
+    configuration's; ``stop_reason`` is None for a complete run; ``error`` is the FMU's error
     and ``write_error`` the log's, when one ended the run.
     """
 
-    out: Path
+    out: Path | None
     steps: int
     step_size_s: float
     wall_s: float
@@ -479,7 +480,7 @@ def run_samples(config: SimulationConfig, sink: Sink, *, stop: threading.Event |
 
     ``sink(first_sample, outputs)`` receives the runner's blocks, columns in
     :func:`output_names` order (as ``RideLogWriter.write_samples``); no file is written, and
-    ``config.out`` is neither checked nor used (the outcome carries it). Returns the outcome and
+    ``config.out`` (None, or a path) is neither checked nor used. Returns the outcome and
     the "railride.run" record the run's log would carry. User errors raise before the run; an
     FMU error or a stop (``stop``, or SIGINT and SIGTERM without one) ends it early, which the
     outcome says. ``runner`` as for :func:`simulate`.

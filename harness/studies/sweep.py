@@ -166,8 +166,9 @@ class SweepPoint:
         text = json.dumps({**fields_, "fmu": fmu_hash}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
-    def simulation(self, out: Path) -> SimulationConfig:
-        """The ``railride simulate`` configuration of this point, logging to ``out``."""
+    def simulation(self, out: Path | None) -> SimulationConfig:
+        """The ``railride simulate`` configuration of this point, logging to ``out`` (None for
+        :func:`~railride.fmi.simulate.run_samples`, which writes no log)."""
         ore = self.track_spectrum == "ore"
         return SimulationConfig(out=out, speed_kmh=self.speed_kmh,
                                 duration_s=self.duration_s, sample_rate_hz=self.sample_rate_hz,
@@ -342,8 +343,9 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path | N
 
     With a ``log`` the run is :func:`~railride.fmi.simulate.simulate` on ``runner`` into it and
     the analysis :func:`~railride.comfort.analysis.analyse` of that log, as a test engineer
-    would do them; the log is kept (also when the point fails). Without, no log is written: the run's accelerations go block by
-    block into the same analysis (:func:`~railride.fmi.simulate.run_samples` into a
+    would do them; the log is kept (also when the point fails). Without, no log is written: the
+    run's accelerations go block by block into the same analysis
+    (:func:`~railride.fmi.simulate.run_samples` into a
     :class:`~railride.comfort.annotate.RunFeed`), which gives the same record to rounding (only
     the block boundaries differ) without writing and reading back the log. Either way with the
     point's method and record length. A failing point does not raise: its record has
@@ -367,8 +369,8 @@ def evaluate_point(point: SweepPoint, key: str, runner: FmuRunner, log: Path | N
     record = {"key": key, "point": asdict(point), "status": "failed", "error": None, "wz": [],
               "warnings": [], "log": None, "railride": __version__}
     command = f"railride sweep (point {key})"
-    config = point.simulation(log)
     try:
+        config = point.simulation(log)
         if log is not None:
             outcome = simulate(config, runner=runner, stop=stop, command=command)
             feed = run = None
@@ -464,8 +466,8 @@ def run_point(point: SweepPoint, key: str, plugin_name: str, log_dir: str | None
     """Dask task: one point on the calling worker's FMU; its store record (never raises).
 
     ``log_dir`` keeps the log there, DIR/logs of a DIR the workers share with the client (the
-    record names it relative to DIR); ``None`` writes none. ``call names the sweep, whose :func:`stop_points` ends the
-    run after its current step.
+    record names it relative to DIR); ``None`` writes none. ``call`` names the sweep, whose
+    :func:`stop_points` ends the run after its current step.
     """
     worker = get_worker()
     plugin = worker.plugins.get(plugin_name)
