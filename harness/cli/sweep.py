@@ -1,11 +1,13 @@
 """Sweep speed, damping ratios, track spectrum, bending frequency and seed in the time domain on Dask.
 
 Every grid point is what `railride simulate` followed by `railride wz` does with the same
-arguments: the simulation streams the FMU's run into an MCAP log, and the post-processor reads Wz
-for ride quality and ride comfort at the carbody centre, front and rear from that log. Going
-through the log costs about 3 % of a run (3.2 s for the default 300 s at 500 Hz against 3.1 s into
-a null sink) and makes a point's Wz the two commands' Wz by construction, bit for bit. Without
---keep-logs the log goes to the worker's scratch folder and is deleted after the analysis.
+arguments, Wz for ride quality and ride comfort at the carbody centre, front and rear. With
+--keep-logs that is what runs: the simulation streams the FMU's run into an MCAP log in DIR/logs,
+and the post-processor reads Wz from that log. Without, no log is written: the run's
+accelerations go, block by block as the FMU hands them over, into the same analysis the log
+reader feeds, with the run's parameters as its log would record them; the Wz are those of the
+point's log to rounding (only the block boundaries differ), and a point costs about half as much
+(writing and reading back a log of 300 s at 500 Hz is some 65 MB of compressed CDR).
 
 Runs go to dask.distributed: a local cluster with one single-threaded worker process per core, or
 an existing cluster (--scheduler ADDRESS) whose workers have the same railride installed. A worker
@@ -118,7 +120,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, metavar="N",
                         help="worker processes of the local cluster (default: one per core)")
     parser.add_argument("--keep-logs", action="store_true",
-                        help="keep every run's MCAP log in DIR/logs")
+                        help="write every run's MCAP log into DIR/logs and read its Wz from there "
+                             "(default: no log, Wz from the run's samples)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 

@@ -166,7 +166,8 @@ class IndexStream:
 
     The one computation behind :func:`analyse` (which feeds it the blocks of a log or a table)
     and behind the comfort channels a run writes as it goes
-    (:class:`railride.comfort.annotate.LiveComfort`, which feeds it the run's blocks): log
+    (:class:`railride.comfort.annotate.LiveComfort`, which feeds it the run's blocks through a
+    :class:`~railride.comfort.annotate.RunFeed`, as a sweep's points without a log do): log
     times in, uniform samples (:class:`~railride.log.reader.UniformSampler`, gaps kept) out to
     the Wz, ISO 2631-1 and EN 12299 accumulators and to the ``listener``.  Memory is bounded by
     the accumulators' buffers and a few numbers per record.

@@ -19,8 +19,9 @@
   reads and evaluates, per message encoding (ROS 2 CDR, our log; protobuf; JSON);
 * ``paper``: wall time of the frequency-domain paper study
   (:func:`railride.studies.paper.compute_study`);
-* ``sweep``: a sweep of full points on a local Dask cluster of one worker and of one worker per
-  core, alternating; the wall time of one point and the speed-up;
+* ``sweep``: a sweep of full points (without --keep-logs: no log written) on a local Dask
+  cluster of one worker and of one worker per core, alternating; the wall time of one point and
+  the speed-up;
 * ``comfort``: the cost of the comfort channels a run computes as it goes
   (:class:`railride.comfort.annotate.LiveComfort`): ``railride simulate``'s library call with
   and without them (``--no-comfort``), the same run back to back on a warm instance,
@@ -663,7 +664,8 @@ def _sweep_section(settings: Settings, folder: Path, say) -> tuple[list[Figure],
     what = f"{settings.sweep_points} points of {settings.sweep_duration_s:g} s at 500 Hz"
     figures = [Figure("sweep", "sweep.point_s", f"sweep point, {settings.sweep_duration_s:g} s "
                       f"at 500 Hz, 1 worker", "s",
-                      [t for r in results[1] for t in r["point_s"]], "simulate + wz in a worker")]
+                      [t for r in results[1] for t in r["point_s"]],
+                      "the run and its Wz in a worker, no log")]
     for n in counts:
         figures.append(Figure("sweep", f"sweep.wall_{n}", f"sweep wall time, {n} worker(s)", "s",
                               [r["runs_s"] for r in results[n]], what))
