@@ -355,7 +355,7 @@ CASES = [
     (("sweep", "--out", "{w}/notes.txt/sub"), 2, "is a file, not a folder"),
     (("sweep", "--out", "/proc/s"), 2, "is not writable"),
     (("sweep", "--out", "{w}/folder", "--fmu", "{w}/folder/../v.fmu", "--speeds", "100",
-      "--duration-s", "1e12"), 2, "of disk"),
+      "--duration-s", "1e12"), 2, "duration must end before 2262"),
     *[(("sweep", "--out", "{w}/s", "--speeds", v), 2, msg)
       for v, msg in (("-5,160", "speeds must be from 1 to 500 km/h"),
                      ("0", "speeds must be from 1 to 500"), ("1e9", "speeds must be from"),

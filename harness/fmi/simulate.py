@@ -225,7 +225,7 @@ def check_sample_rate(fs: float, what: str = "sample rate") -> float:
     return float(fs)
 
 
-def _check_run(config: SimulationConfig, logged: bool = True) -> None:
+def check_run(config: SimulationConfig, logged: bool = True) -> None:
     """Refuse what cannot run (UserError); ``logged``: also the log, ``config.out``."""
     fs, duration = check_sample_rate(config.sample_rate_hz), config.duration_s
     if not (math.isfinite(duration) and duration > 0):
@@ -424,7 +424,7 @@ def simulate(config: SimulationConfig, *, stop: threading.Event | None = None,
     :class:`railride.log.live.LiveServer`).
     """
     started = time.monotonic()
-    _check_run(config)
+    check_run(config)
     with (stop_on_signals() if stop is None else nullcontext(stop)) as stop:
         with _open_runner(config, runner, on_log) as runner:
             check_output_file(config.out, "--out", kind="mcap",
@@ -486,7 +486,7 @@ def run_samples(config: SimulationConfig, sink: Sink, *, stop: threading.Event |
     outcome says. ``runner`` as for :func:`simulate`.
     """
     started = time.monotonic()
-    _check_run(config, logged=False)
+    check_run(config, logged=False)
     with (stop_on_signals() if stop is None else nullcontext(stop)) as stop:
         with _open_runner(config, runner, None) as runner:
             config, overrides, values, inputs = _prepare(config, runner)

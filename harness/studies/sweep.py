@@ -45,6 +45,7 @@ from railride.files import (atomic_output, check_output_dir, make_dir, pyplot, s
 from railride.fmi.runner import FmuRunner, check_fmu
 from railride.fmi.simulate import (
     SimulationConfig,
+    check_run,
     check_sample_rate,
     check_speed_kmh,
     log_bytes,
@@ -643,7 +644,8 @@ def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = N
     The FMU (built first when it is the default one and missing or stale) must be a complete
     FMI 2.0 co-simulation archive with the outputs the log records; ``out_dir`` a folder that
     can be written and holds no input, and the points of an earlier run that can be read; with
-    ``keep_logs`` the logs must fit in ``out_dir/logs``.
+    ``keep_logs`` the logs must fit in ``out_dir/logs``; and the points must be runs that
+    :func:`~railride.fmi.simulate.check_run` accepts (duration and sample rate).
     """
     out_dir = Path(out_dir)
     check_output_dir(out_dir, "--out", inputs=[("FMU", fmu)], names=OUTPUT_FILES)
@@ -661,6 +663,8 @@ def check_sweep(sweep: Sweep, out_dir: str | Path, *, fmu: str | Path | None = N
                          log_bytes(sweep.duration_s, sweep.sample_rate_hz) * len(sweep.points()),
                          f"--keep-logs for {len(sweep.points())} runs of {sweep.duration_s:g} s",
                          "keep fewer logs or shorten the runs")
+    # the run's own limits, which the sweep's duration and sample rate set for every point
+    check_run(sweep.points()[0].simulation(None), logged=False)
     return fmu
 
 
