@@ -308,3 +308,31 @@ def test_annotate_writes_a_foreign_topic_it_cannot_copy_as_evaluated(tmp_path, c
     np.testing.assert_array_equal(back[TOPIC].log_time_ns, np.arange(t.size) * 5_000_000)
     np.testing.assert_array_equal(back[TOPIC].fields["az"], az)
     assert len(comfort_topics(back)) == 5 and "not_copied" not in back.metadata[RECORD]
+
+
+def test_the_channels_of_a_run_do_not_depend_on_how_the_runner_cuts_its_blocks(tmp_path):
+    """The runner hands its sink blocks cut by wall time too, so a paced run (--live) and a
+    plain one of the same samples cut them elsewhere: both logs get the same comfort channels
+    and report to the bit (exact: the stream is fed the same pieces whatever the cuts)."""
+    from railride.comfort.annotate import LiveComfort
+    from railride.log.writer import RideLogWriter
+
+    h, n = 1 / 200, 200 * 23  # 23 s: four whole blocks of 5 s and a part
+    rng = np.random.default_rng(7)
+    outputs = rng.standard_normal((n, sum(len(t.fields) for t in RIDE_TOPICS)))
+
+    def channels(name, cuts):
+        log = RideLogWriter(tmp_path / name, h)
+        log.start()
+        comfort = LiveComfort.for_log(log)
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            comfort.write_samples(int(a), outputs[a:b])
+        comfort.finish()
+        log.finish()
+        read = read_log(tmp_path / name)
+        return ({t: (read[t].log_time_ns.tolist(), {f: v.tobytes() for f, v in
+                                                      read[t].fields.items()})
+                 for t in comfort_topics(read)}, read.metadata[RECORD]["report_json"])
+
+    ragged = np.unique(np.r_[0, rng.integers(1, n, 40), n])  # 40 cuts anywhere
+    assert channels("ragged.mcap", ragged) == channels("even.mcap", np.r_[0:n:256, n])

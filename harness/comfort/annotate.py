@@ -399,22 +399,30 @@ class RunFeed:
             self._first = first_sample
         self._pending.append(outputs[:, self.columns].T.copy())
         self._pending_n += len(outputs)
-        # the first block as soon as the sample rate can be known (3 samples): a listener's
-        # channels are created then, at the start of the run, where a live client (--live)
-        # subscribes to them before their first message
-        if self._pending_n >= (self.block if self.stream.groups else 3):
-            self.flush()
+        # pieces that end at the same samples whatever rows the runner hands over (it cuts its
+        # blocks by wall time too): the stream's blocks, and so every value to the bit, are
+        # those of any run of the same samples, paced (--live) or not. The first piece is of
+        # 3 samples, as soon as the sample rate can be known: a listener's channels are created
+        # then, at the start of the run, where a live client subscribes before their first
+        # message; then a block each
+        while self._pending_n >= (size := self.block if self.fed else 3):
+            self._feed(size)
 
     def flush(self) -> None:
         """Feed the samples held back."""
-        if not self._pending_n:
-            return
+        if self._pending_n:
+            self._feed(self._pending_n)
+
+    def _feed(self, n: int) -> None:
+        """Feed the first ``n`` samples held back."""
         x = np.concatenate(self._pending, axis=1)
-        self._pending, self._pending_n = [], 0
-        t_ns = (log_times_ns(self._first, x.shape[1], self.step_size_s)
+        self._pending = [x[:, n:]] if n < x.shape[1] else []
+        self._pending_n -= n
+        t_ns = (log_times_ns(self._first, n, self.step_size_s)
                 + np.uint64(self.start_time_ns)).astype(np.int64)
-        self.fed += x.shape[1]
-        self.stream.feed(self.fields, t_ns, x)
+        self._first += n
+        self.fed += n
+        self.stream.feed(self.fields, t_ns, x[:, :n])
 
     def analysis(self):
         """Feed the rest, end the stream and give its report (raises UserError as
