@@ -21,6 +21,7 @@ import sys
 import threading
 import time
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -602,12 +603,24 @@ def _keeps_signals(process) -> bool:
     return bool(caught & (1 << (signal.SIGTERM - 1)))
 
 
-def _when(predicate, process, timeout=60.0):
+def _when(predicate, process, timeout=60.0, poll_s=0.05):
     deadline = time.monotonic() + timeout
     while not predicate():
         assert process.poll() is None, process.communicate()
         assert time.monotonic() < deadline, "the command did not get going"
-        time.sleep(0.05)
+        time.sleep(poll_s)
+
+
+def _being_written(path: Path) -> bool:
+    """Whether the MCAP file ``path`` is begun and unfinished: it exists, holds more than the
+    opening magic, and does not end with the magic bytes that close an MCAP file."""
+    try:
+        with open(path, "rb") as f:
+            size = f.seek(0, os.SEEK_END)
+            f.seek(max(size - 8, 0))
+            return size > 8 and f.read() != b"\x89MCAP0\r\n"
+    except OSError:
+        return False
 
 
 def test_every_command_honours_sigint_and_sigterm(runs, tmp_path):
@@ -633,7 +646,8 @@ def test_every_command_honours_sigint_and_sigterm(runs, tmp_path):
                       "3000", "--quiet"], signal.SIGTERM,
                      lambda: (tmp_path / "sim.mcap").exists()
                      and (tmp_path / "sim.mcap").stat().st_size > 100_000),
-        "demo": (["demo"], signal.SIGINT, lambda: (w / "artifacts" / "demo" / "demo.mcap").exists()),
+        # (demo simulates 60 s in under a second: signalled as soon as its log is open)
+        "demo": (["demo"], signal.SIGINT, lambda: _being_written(w / "artifacts" / "demo" / "demo.mcap")),
         "validate": (["validate", "--out", tmp_path / "val", "--speeds", "160", "--tracks",
                       "good"], signal.SIGTERM, lambda: any(tmp.glob("railride_validate_*/*"))),
         "paper": (["paper", "--out", tmp_path / "paper"], signal.SIGINT,
@@ -644,7 +658,8 @@ def test_every_command_honours_sigint_and_sigterm(runs, tmp_path):
     }
     started = {name: (_spawn(argv, w, tmp), sig, ready, time.monotonic())
                for name, (argv, sig, ready) in jobs.items()}
-    for name, (process, sig, ready, t0) in started.items():
+
+    def interrupt(process, sig, ready, t0):
         # a signal before the entry point's first line would kill the interpreter, not railride:
         # under load the interpreter's own start can take longer than any fixed delay
         _when(lambda: _keeps_signals(process), process)
@@ -653,9 +668,14 @@ def test_every_command_honours_sigint_and_sigterm(runs, tmp_path):
             while time.monotonic() < t0 + ready:
                 time.sleep(0.05)
         else:
-            _when(ready, process)
-            time.sleep(0.2)
+            _when(ready, process, poll_s=0.005)
         process.send_signal(sig)
+
+    # each command is watched on its own thread: one after the other, a quick one (demo) was
+    # done with its log before its turn came
+    with ThreadPoolExecutor(len(started)) as pool:
+        for future in [pool.submit(interrupt, *job) for job in started.values()]:
+            future.result()
     for name, (process, sig, _, _) in started.items():
         _, err = process.communicate(timeout=120)
         assert process.returncode == 130, (name, err)
