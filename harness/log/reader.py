@@ -414,6 +414,12 @@ class Recovery:
                 f"{self.bytes_read} of {self.file_bytes} bytes ({pct:.1f} %), {self.messages} "
                 f"messages on {topic} ({duration_s:.3f} s); indices are from the recovered part")
 
+    def refusal(self, path, spans: Mapping[str, tuple[int, int]]) -> str:
+        """The error for a damaged file that is refused, ``spans`` the first and last log time
+        recovered of each topic [ns]."""
+        span = max((float(last - first) * 1e-9 for first, last in spans.values()), default=0.0)
+        return f"{path}: " + self.summary(", ".join(sorted(spans)) or "no topic", span)
+
 
 class _Damaged(Exception):
     """Internal: this record cannot be trusted; the reader resynchronises after it."""
@@ -981,6 +987,13 @@ class LogReader:
         log time. Raises :class:`~railride.errors.UserError` for a file that is not MCAP or
         cannot be opened.
         """
+        for blocks in self.iter_chunks():
+            for topic, (t, x) in blocks.items():
+                yield topic, t, x
+
+    def iter_chunks(self) -> Iterator[dict[str, tuple[np.ndarray, np.ndarray]]]:
+        """Yield the blocks of :meth:`iter_blocks` chunk by chunk (or batch by batch of
+        unchunked messages): topic -> (log_time_ns, values) of each, never empty."""
         rec = self.recovery
         try:
             rec.file_bytes = self.path.stat().st_size
@@ -1007,9 +1020,9 @@ class LogReader:
             top_level: list[Message] = []
 
             def emit(blocks: dict):
-                for topic, (t, x) in blocks.items():
-                    rec.messages += t.size
-                    yield topic, t, x
+                if blocks:
+                    rec.messages += sum(t.size for t, _ in blocks.values())
+                    yield blocks
 
             def chunk_blocks():
                 try:
@@ -1130,8 +1143,8 @@ def read_log(path, topics: Iterable[str] | None = None, *,
         values.setdefault(topic, []).append(x)
     rec = reader.recovery
     if not rec.complete and not allow_damaged:
-        span = max((float(ts[-1][-1] - ts[0][0]) * 1e-9 for ts in times.values()), default=0.0)
-        raise UserError(f"{path}: " + rec.summary(", ".join(sorted(times)) or "no topic", span))
+        raise UserError(rec.refusal(path, {topic: (int(ts[0][0]), int(ts[-1][-1]))
+                                           for topic, ts in times.items()}))
     series = {}
     for cid, channel in sorted(reader._channels.items()):
         topic = channel.topic
