@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from railride.files import file_argument
@@ -30,9 +31,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``railride merge-logs``."""
-    counts = merge_logs(args.out, args.runs)
+    merged = merge_logs(args.out, args.runs)
+    for name, topics in merged.left_out.items():
+        print(f"railride merge-logs: warning: topics of run {name!r} not in railride's layout "
+              f"(float64 ROS 2 CDR messages), left out: {', '.join(topics)}", file=sys.stderr)
     if not args.quiet:
         names = ", ".join(f"/{name}" for name, _ in args.runs)
-        print(f"wrote {args.out}: {len(counts)} topics under {names}, "
-              f"{sum(counts.values())} messages")
+        print(f"wrote {args.out}: {len(merged.counts)} topics under {names}, "
+              f"{sum(merged.counts.values())} messages")
     return 0

@@ -1,15 +1,16 @@
 """Several runs' logs in one, each run's topics under a prefix of its own.
 
-``railride merge-logs OUT.mcap NAME=LOG.mcap ...`` writes every message of each log under
-``/NAME`` (``/carbody/acceleration`` of the run "passive" becomes
-``/passive/carbody/acceleration``), at its own log time, through the writer of every railride
-log (:class:`~railride.log.writer.RideLogWriter`): the same schemas (float64 fields, units in
-the schema comments and the channel metadata; a channel's other metadata, such as how a series
-is sampled, is not carried over), messages interleaved in time blocks of :data:`BLOCK_NS`. Each
-log is read whole first (about 28 MB of values for 300 s of a simulate log), and checked as
-every railride reader checks a log: a damaged one is refused. Each log's metadata records and
-attachments are copied under ``NAME/``, and a ``railride.merge`` record names the runs and
-their files.
+``railride merge-logs OUT.mcap NAME=LOG.mcap ...`` copies each log under ``NAME``
+(:func:`railride.log.copy.copy_logs`, the copy of ``railride wz --annotate``): every message
+under ``/NAME`` (``/carbody/acceleration`` of the run "passive" becomes
+``/passive/carbody/acceleration``), byte for byte at its own log time, with its schema and
+channel metadata (units, and how a series is sampled); each log's metadata records and
+attachments under ``NAME/``; and a ``railride.merge`` record naming the runs and their files.
+The logs are read block by block in step and written in time blocks of
+:data:`~railride.log.copy.BLOCK_NS`, every run's topics together, so memory stays bounded by a
+few chunks of each log. Each log is checked as it is read (:class:`~railride.log.reader.LogReader`):
+a damaged one is refused and no merged log is left. A topic not in railride's layout (of a
+foreign log) cannot be copied: it is left out, and named on stderr.
 
 Why: Foxglove and Lichtblick open several files together but merge topics of the same name
 into one series, so two runs of railride, whose topics are the same, cannot be told apart
@@ -20,19 +21,15 @@ are drawn over each other.
 
 from __future__ import annotations
 
-import mimetypes
 import re
+from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from railride.errors import UserError
 from railride.files import check_input_file, check_output_file
-from railride.log.reader import read_log
-from railride.log.writer import LogField, LogTopic, RideLogWriter, open_log
+from railride.log.copy import Source, copy_logs
+from railride.log.writer import RideLogWriter, open_log
 
-#: messages are written in blocks of this much log time, every topic's together [ns]
-BLOCK_NS = 1_000_000_000
 _RUN_NAME = re.compile(r"[a-z][a-z0-9_]*")
 
 
@@ -51,45 +48,27 @@ def _checked_runs(runs: list[tuple[str, Path]]) -> list[tuple[str, Path]]:
     return runs
 
 
-def merge_logs(out: str | Path, runs: list[tuple[str, str | Path]]) -> dict[str, int]:
-    """Write ``out`` with every topic of each ``(name, log)`` under ``/name``; the number of
-    messages written per prefixed topic."""
+@dataclass(frozen=True)
+class Merged:
+    """What :func:`merge_logs` wrote: messages per prefixed topic, and per run the topics of
+    its log left out (not in railride's layout)."""
+
+    counts: dict[str, int]
+    left_out: dict[str, list[str]]
+
+
+def merge_logs(out: str | Path, runs: list[tuple[str, str | Path]]) -> Merged:
+    """Write ``out`` with every topic of each ``(name, log)`` under ``/name``."""
     runs = _checked_runs([(name, Path(path)) for name, path in runs])
     sources = [(name, check_input_file(path, f"log of run {name!r}")) for name, path in runs]
     out = check_output_file(out, "OUT", kind="mcap",
                             inputs=[(f"log of run {n!r}", p) for n, p in sources])
-    logs = [(name, read_log(path)) for name, path in sources]
-    writer = RideLogWriter(out, None, topics=())
-    series = []
-    for name, log in logs:
-        for topic, data in log.series.items():
-            if not data.fields:
-                continue
-            new = LogTopic(f"/{name}{topic}", _schema_name(name, topic),
-                           tuple(LogField(f, f, data.units.get(f, "")) for f in data.fields))
-            series.append((writer.add_series(new), data.log_time_ns,
-                           np.column_stack(list(data.fields.values()))))
-    counts = {topic: 0 for topic, _, _ in series}
-    with open_log(writer) as w:
-        w.add_metadata("railride.merge", {name: str(path) for name, path in sources})
-        for name, log in logs:
-            for record, data in log.metadata.items():
-                w.add_metadata(f"{name}/{record}", data)
-            for attachment, data in log.attachments.items():
-                media = mimetypes.guess_type(attachment)[0] or "application/octet-stream"
-                w.add_attachment(f"{name}/{attachment}", media, data)
-        starts = [t[0] for _, t, _ in series if t.size]
-        ends = [t[-1] for _, t, _ in series if t.size]
-        if starts:
-            for block in range(min(starts), max(ends) + 1, BLOCK_NS):
-                for topic, times, values in series:
-                    first, last = np.searchsorted(times, [block, block + BLOCK_NS])
-                    if last > first:
-                        w.write_series(topic, times[first:last], values[first:last])
-                        counts[topic] += int(last - first)
-    return counts
-
-
-def _schema_name(run: str, topic: str) -> str:
-    words = re.split(r"[^A-Za-z0-9]+", f"{run}/{topic}")
-    return "railride_msgs/msg/" + "".join(w[:1].upper() + w[1:] for w in words if w)
+    with open_log(RideLogWriter(out, None, topics=())) as writer:
+        writer.add_metadata("railride.merge", {name: str(path) for name, path in sources})
+        copied = copy_logs([Source(path, name) for name, path in sources], writer)
+    for (_, path), run in zip(sources, copied):
+        if not run.reader.recovery.complete:
+            out.unlink()
+            raise UserError(run.reader.recovery.refusal(path, run.spans))
+    return Merged({k: n for run in copied for k, n in run.counts.items()},
+                  {name: run.foreign for (name, _), run in zip(sources, copied) if run.foreign})
