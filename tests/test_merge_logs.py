@@ -5,7 +5,6 @@ The runs' logs are written here as railride writes a run's (RideLogWriter: the r
 so the tests need no FMU; tests/test_layouts.py merges two real cosim runs.
 """
 
-import json
 import tracemalloc
 
 import numpy as np
@@ -132,14 +131,13 @@ def test_merge_memory_is_bounded_by_chunks_not_logs(tmp_path):
 
 
 def write_foreign(path) -> None:
-    """A log of another tool: a JSON topic, and a ride topic written by railride's writer."""
+    """A log of another tool: one JSON message on /gps/speed."""
     with open(path, "wb") as stream:
         writer = Writer(stream)
         writer.start()
-        schema = writer.register_schema("Speed", "jsonschema", b"{}")
-        channel = writer.register_channel("/gps/speed", "json", schema)
-        for t in range(10):
-            writer.add_message(channel, t * 10**8, json.dumps({"v": 40.0}).encode(), t * 10**8)
+        speed = writer.register_schema("Speed", "jsonschema", b"{}")
+        writer.add_message(writer.register_channel("/gps/speed", "json", speed), 0,
+                           b'{"v": 40.0}', 0)
         writer.finish()
 
 
