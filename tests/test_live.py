@@ -14,10 +14,8 @@ import json
 import re
 import signal
 import socket
-import struct
 import subprocess
 import sys
-import threading
 
 import numpy as np
 import pytest
@@ -32,64 +30,12 @@ from railride.log.live import LiveServer
 from railride.log.reader import read_log
 from railride.log.writer import RIDE_TOPICS, RideLogWriter, float64_topic
 
-#: the subprotocol foxglove-sdk 0.30 speaks (the same protocol as foxglove.websocket.v1)
-SUBPROTOCOL = "foxglove.sdk.v1"
+from live_client import SUBPROTOCOL, LiveClient
 
 
 @pytest.fixture(scope="module")
 def stub(tmp_path_factory):
     return build_stub_fmu(tmp_path_factory.mktemp("stub"), "scripted")
-
-
-class Client(threading.Thread):
-    """Connects, subscribes to every channel as it is advertised and keeps what it receives:
-    ``channels`` (id -> advertised channel), ``messages`` (topic -> [(log time, payload)]) and
-    ``arrivals`` ([(topic, log time, the server's time last broadcast before it)]), the server's
-    time being what Foxglove and Lichtblick stamp a live message with (its receiveTime)."""
-
-    def __init__(self, url):
-        super().__init__(daemon=True)
-        # max_queue=None: the client's own reader never stops reading (no backpressure of ours)
-        self.ws = connect(url, subprotocols=[SUBPROTOCOL], max_queue=None)
-        self.channels, self.messages, self.arrivals = {}, {}, []
-        self.server_time = None  # [ns]
-        self.capabilities = []
-        self.first = threading.Event()
-        self.start()
-
-    def run(self):
-        try:
-            with self.ws:  # as a context manager, as websockets asks
-                while True:
-                    frame = self.ws.recv()
-                    if isinstance(frame, str):
-                        op = json.loads(frame)
-                        if op["op"] == "serverInfo":
-                            self.capabilities = op["capabilities"]
-                        elif op["op"] == "advertise":
-                            for channel in op["channels"]:
-                                self.channels[channel["id"]] = channel
-                                self.messages.setdefault(channel["topic"], [])
-                            self.subscribe([c["id"] for c in op["channels"]])
-                        elif op["op"] == "status" and (unknown := re.fullmatch(
-                                r"Unknown channel ID: (\d+)", op["message"])):
-                            # foxglove-sdk 0.30 can advertise a channel to a client that connects
-                            # while it is created before it accepts subscriptions to it: ask again
-                            self.subscribe([int(unknown.group(1))])
-                    elif frame[0] == 0x01:  # Message Data: subscription id, log time, payload
-                        subscription, log_time = struct.unpack_from("<IQ", frame, 1)
-                        topic = self.channels[subscription]["topic"]
-                        self.messages[topic].append((log_time, frame[13:]))
-                        self.arrivals.append((topic, log_time, self.server_time))
-                        self.first.set()
-                    elif frame[0] == 0x02:  # Time: the server's clock [ns]
-                        self.server_time, = struct.unpack_from("<Q", frame, 1)
-        except ConnectionClosed:
-            pass
-
-    def subscribe(self, channel_ids):
-        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": c, "channelId": c} for c in channel_ids]}))
 
 
 def slow_client(port, topics):
@@ -139,7 +85,7 @@ def test_client_receives_every_topic_in_order_as_logged(stub, tmp_path):
     # 3500 messages/s, which a Python client keeps up with
     process, port = spawn("simulate", "--fmu", stub, "--out", out, "--duration-s", 4,
                           "--realtime-factor", 2, "--quiet")
-    client = Client(f"ws://127.0.0.1:{port}")
+    client = LiveClient(f"ws://127.0.0.1:{port}")
     finished(process)
     client.join(timeout=30)
     messages, channels = logged(out)
@@ -175,7 +121,7 @@ def test_messages_arrive_at_their_log_time_in_time_order_comfort_channels_includ
     # chunk of 2.56 s, the weighting's 0.64 s, half a Wz record) at the same pace
     process, port = spawn("simulate", "--fmu", stub, "--out", out, "--duration-s", 16,
                           "--sample-rate-hz", 100, "--realtime-factor", 5, "--quiet")
-    client = Client(f"ws://127.0.0.1:{port}")
+    client = LiveClient(f"ws://127.0.0.1:{port}")
     finished(process)
     client.join(timeout=30)
     assert "time" in client.capabilities
@@ -263,14 +209,14 @@ def rebind(port):
 def test_port_is_free_after_the_run_and_after_sigint(stub, tmp_path):
     process, port = spawn("simulate", "--fmu", stub, "--out", tmp_path / "a.mcap",
                           "--duration-s", 1, "--realtime-factor", 10)
-    client = Client(f"ws://127.0.0.1:{port}")
+    client = LiveClient(f"ws://127.0.0.1:{port}")
     finished(process)
     client.join(timeout=30)
     rebind(port)
 
     out = tmp_path / "b.mcap"
     process, port = spawn("simulate", "--fmu", stub, "--out", out, "--duration-s", 600)
-    client = Client(f"ws://127.0.0.1:{port}")
+    client = LiveClient(f"ws://127.0.0.1:{port}")
     assert client.first.wait(timeout=30)  # the run is under way and a client is connected
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=30)
@@ -367,7 +313,7 @@ def test_cosim_live_serves_every_component_topic_as_logged(built_fmu, skyhook_fm
     # 2 s at 2 ms and 4 x real time: 0.5 s of wall time
     process, port = spawn("cosim", ssp, "--out", out, "--duration-s", 2, "--realtime-factor", 4,
                           "--quiet")
-    client = Client(f"ws://127.0.0.1:{port}")
+    client = LiveClient(f"ws://127.0.0.1:{port}")
     finished(process)
     client.join(timeout=30)
     messages, _ = logged(out)

@@ -22,21 +22,19 @@
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 
-from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import connect
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for its helper modules
+from live_client import LiveClient  # noqa: E402
 
 
 def start(fmu, out, duration_s, *live):
@@ -55,43 +53,6 @@ def wall_s(process) -> float:
     if process.returncode:
         raise SystemExit(err)
     return float(re.search(r" in ([0-9.]+) s \(", out).group(1))
-
-
-class Counter(threading.Thread):
-    def __init__(self, port):
-        super().__init__(daemon=True)
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
-                          max_queue=None)
-        self.messages = self.bytes = self.on_time = 0
-        self.first = self.last = self.clock = None
-        self.worst_s = 0.0  # largest |log time - server time| of a message [s]
-        self.start()
-
-    def run(self):
-        try:
-            with self.ws:  # as a context manager, as websockets asks
-                while True:
-                    frame = self.ws.recv()
-                    if isinstance(frame, str):
-                        op = json.loads(frame)
-                        if op["op"] == "advertise":
-                            self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                                {"id": c["id"], "channelId": c["id"]} for c in op["channels"]]}))
-                        continue
-                    if frame[0] == 0x02:  # Time: the server's clock [ns]
-                        self.clock = int.from_bytes(frame[1:9], "little")
-                        continue
-                    log_time = int.from_bytes(frame[5:13], "little")
-                    if self.clock is not None:
-                        self.on_time += log_time == self.clock
-                        self.worst_s = max(self.worst_s, abs(log_time - self.clock) * 1e-9)
-                    now = time.monotonic()
-                    self.first = self.first or now
-                    self.last = now
-                    self.messages += 1
-                    self.bytes += len(frame)
-        except ConnectionClosed:
-            pass
 
 
 def tap_cost(path: Path, repeat: int) -> None:
@@ -129,15 +90,21 @@ def main() -> None:
         out = Path(scratch) / "run.mcap"
         process, port = start(args.fmu, out, args.rate_s, "--live", "--live-port", "0",
                               "--quiet")
-        client = Counter(port)
+        client = LiveClient(f"ws://127.0.0.1:{port}")
         process.communicate()
         client.join(30)
-        span = client.last - client.first
-        print(f"rate at 1 x real time, 500 Hz, {args.rate_s:g} s: {client.messages} messages in "
-              f"{span:.2f} s: {client.messages / span:,.0f} messages/s, "
-              f"{client.bytes / span / 1e6:.3f} MB/s; {client.on_time} "
-              f"({client.on_time / client.messages:.1%}) at their own log time, the others "
-              f"within {client.worst_s * 1e3:.0f} ms")
+        span = client.last_s - client.first_s
+        count = len(client.arrivals)
+        # a Message Data frame: opcode, subscription id, log time, payload
+        frames = sum(1 + 4 + 8 + len(payload) for received in client.messages.values()
+                     for _, payload in received)
+        errors = [abs(log_time - clock) for _, log_time, clock in client.arrivals
+                  if clock is not None]
+        on_time = errors.count(0)
+        print(f"rate at 1 x real time, 500 Hz, {args.rate_s:g} s: {count} messages in "
+              f"{span:.2f} s: {count / span:,.0f} messages/s, {frames / span / 1e6:.3f} MB/s; "
+              f"{on_time} ({on_time / count:.1%}) at their own log time, the others within "
+              f"{max(errors, default=0) * 1e-6:.0f} ms")
 
         times: dict[str, list[float]] = {"plain": [], "live, no client": [],
                                          "live, one client": []}
@@ -146,7 +113,7 @@ def main() -> None:
             live = ("--live", "--live-port", "0", "--realtime-factor", "inf")
             times["live, no client"].append(wall_s(start(args.fmu, out, args.cost_s, *live)[0]))
             process, port = start(args.fmu, out, args.cost_s, *live)
-            client = Counter(port)
+            client = LiveClient(f"ws://127.0.0.1:{port}")
             times["live, one client"].append(wall_s(process))
             client.join(30)
         plain = statistics.median(times["plain"])
