@@ -134,14 +134,22 @@ class _Group:
     comfort: standards.ComfortAccumulator | None = None
 
     def feed(self, samples: np.ndarray) -> None:
-        """Uniform samples of the group's signals, (signals, n) [m/s^2]."""
+        """Uniform samples of the group's signals, (signals, n) [m/s^2], to Wz."""
         complete = self.records.feed(samples)
         if self.wz is None and complete.shape[1]:
             self.wz = ride_index.WzAccumulator(self.fs_hz, self.record_s, self.direction,
                                                len(self.rows), self.window_s)
         if self.wz is not None:
             self.wz.feed(complete)
-        self.comfort.feed(samples)
+
+    def feed_weighted(self, weighted: dict, rows: dict) -> None:
+        """The next weighted samples of every signal, {name: (len(rows[name]), m)} [m/s^2], to
+        the ISO 2631 and EN 12299 accumulators (the group's rows of its weightings)."""
+        mine = {}
+        for name in self.comfort.names:
+            w, r = weighted[name], rows[name]
+            mine[name] = w if r == self.rows else w[[r.index(i) for i in self.rows]]
+        self.comfort.feed_weighted(mine)
 
 
 def check_options(direction: str, method: str, record_s: float, window_s: float | None) -> None:
@@ -172,14 +180,23 @@ class IndexStream:
     the Wz, ISO 2631-1 and EN 12299 accumulators and to the ``listener``.  Memory is bounded by
     the accumulators' buffers and a few numbers per record.
 
-    ``listener`` (optional) gets ``begin(fs_hz, t0_ns, names, directions, axes, record_len,
-    records_per_value)`` once the sample rate is known (``record_len`` samples per record;
+    Each signal is weighted once per weighting (:class:`~railride.comfort.standards.
+    StreamingWeighting`, one FFT of the samples for all of them): the ISO 2631 and EN 12299
+    accumulators of the report and the listener's running series take the same weighted
+    samples.  With a listener they are weighted block by block as the samples come (its series
+    lag no more than the blocks), without one in batches of four FIR lengths.
+
+    ``listener`` (optional) gets ``begin(fs_hz, t0_ns, names, weightings, record_len,
+    records_per_value)`` once the sample rate is known (``weightings``: {weighting: the rows
+    (fields) it is computed on}, ISO 8041's then EN 12299's; ``record_len`` samples per record;
     ``records_per_value`` records per Wz value: the records of a window, or 1), ``feed(samples)``
-    with every block of uniform samples (fields, n) [m/s^2], ``gap(t0_ns)`` before the samples
+    with every block of uniform samples (fields, n) [m/s^2], ``weighted(values)`` with the
+    weighted samples that follow ({weighting: (its rows, m)} [m/s^2], up to the FIR's delay
+    behind the samples fed; the rest once the stream ends), ``gap(t0_ns)`` before the samples
     that follow a gap (the log time of the first of them [ns]: samples after it continue from
-    there), ``wz(values)`` as soon as Wz values are complete ({"quality": (fields, m),
+    there) and ``wz(values)`` as soon as Wz values are complete ({"quality": (fields, m),
     "comfort": ...} [-], for the next m windows, or records without a window: only complete
-    ones, an incomplete one never) and ``end()``.
+    ones, an incomplete one never).
     """
 
     def __init__(self, direction: str = "vertical", method: str = "energy",
@@ -192,6 +209,9 @@ class IndexStream:
         self.fields: list[str] | None = None
         self.sampler = UniformSampler()
         self.groups: list[_Group] = []
+        self._weighting: standards.StreamingWeighting | None = None  # with the groups
+        self._rows: dict[str, list[int]] = {}  # the rows (fields) of each weighting
+        self._ended = False
         self._finite = _FiniteCheck()
         self._values_sent = 0  # Wz values handed to the listener
 
@@ -207,26 +227,35 @@ class IndexStream:
             return  # refused at the end: only the count goes on
         for after_gap, xu in sampler.feed_segments(t_ns, x):
             if not self.groups:
-                self.groups = _make_groups(fields, self.direction, self.axes,
-                                           sampler.sample_rate_hz, self.record_s, self.window_s)
-                if listener is not None:
-                    rpw = 1 if self.window_s is None else int(round(self.window_s
-                                                                     / self.record_s))
-                    listener.begin(sampler.sample_rate_hz, sampler.report.t0_ns, fields,
-                                   [_direction_of(f, self.direction, self.axes) for f in fields],
-                                   [(self.axes or {}).get(f) for f in fields],
-                                   self.groups[0].records.record_len, rpw)
+                self._begin(fields)
+            weighted = self._weighting.process(xu) if xu.shape[1] else None
             for g in self.groups:
                 if after_gap:
                     g.records.reset()  # no record spans a gap
                 if xu.shape[1]:
                     g.feed(xu if len(g.rows) == xu.shape[0] else xu[g.rows])
+                    g.feed_weighted(weighted, self._rows)
             if listener is not None:
                 if after_gap:
                     listener.gap(sampler.segment_t0_ns)
                 if xu.shape[1]:
                     listener.feed(xu)
+                    listener.weighted(weighted)
                 self._send_wz()
+
+    def _begin(self, fields: list[str]) -> None:
+        """The sample rate is known: the groups, the weighting of every signal, the listener."""
+        fs = self.sampler.sample_rate_hz
+        self.groups = _make_groups(fields, self.direction, self.axes, fs, self.record_s,
+                                   self.window_s)
+        directions = [_direction_of(f, self.direction, self.axes) for f in fields]
+        self._rows = weighting_rows(directions, [(self.axes or {}).get(f) for f in fields])
+        self._weighting = standards.StreamingWeighting(
+            list(self._rows), fs, (len(fields),), self._rows, batched=self.listener is None)
+        if self.listener is not None:
+            rpw = 1 if self.window_s is None else int(round(self.window_s / self.record_s))
+            self.listener.begin(fs, self.sampler.report.t0_ns, fields, self._rows,
+                                self.groups[0].records.record_len, rpw)
 
     @property
     def _per_record_method(self) -> str:
@@ -260,9 +289,16 @@ class IndexStream:
         self.listener.wz(values)
 
     def end(self) -> None:
-        """No more samples: the listener gets the samples the filters held back."""
-        if self.listener is not None and self.groups:
-            self.listener.end()
+        """No more samples: the accumulators and the listener get the weighted samples the
+        filters held back (once; :meth:`analysis` ends the stream too)."""
+        if self._ended or not self.groups:
+            return
+        self._ended = True
+        weighted = self._weighting.finish()
+        for g in self.groups:
+            g.feed_weighted(weighted, self._rows)
+        if self.listener is not None:
+            self.listener.weighted(weighted)
 
     def analysis(self, prefix: str, name: str, messages: int, *, recovery: Recovery | None = None,
                  field_units: Mapping[str, str] | None = None,
@@ -274,6 +310,7 @@ class IndexStream:
         read, ``field_units`` the unit of each field by its channel metadata.
         """
         method, record_s, window_s = self.method, self.record_s, self.window_s
+        self.end()
         groups, sampler = self.groups, self.sampler
         warnings: list[str] = []
         self._finite.check([f"{prefix}{f}" for f in self.fields or []])
@@ -411,6 +448,20 @@ def _direction_of(field_name: str, direction: str, axes: dict[str, str] | None) 
     if axis is None:
         return direction
     return "vertical" if axis == "z" else "horizontal"
+
+
+def weighting_rows(directions: list[str], axes: list[str | None]) -> dict[str, list[int]]:
+    """The rows (signals) each weighting applies to, {weighting: rows}: ISO 8041's of each
+    signal's direction (:data:`~railride.comfort.standards.DIRECTION_WEIGHTINGS`), then EN
+    12299's of its axis (its direction's when it has none), each in the order of the signals."""
+    iso: dict[str, list[int]] = {}
+    en: dict[str, list[int]] = {}
+    for i, (d, a) in enumerate(zip(directions, axes)):
+        for w in standards.DIRECTION_WEIGHTINGS[d]:
+            iso.setdefault(w, []).append(i)
+        en.setdefault(standards.en12299_weighting(a or standards.DIRECTION_AXIS[d]),
+                      []).append(i)
+    return {**iso, **en}
 
 
 def _make_groups(names, direction, axes, fs, record_s, window_s) -> list[_Group]:

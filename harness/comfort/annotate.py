@@ -102,7 +102,7 @@ class _Pass:
         self._wz_end_ns: int | None = None
         self._last_ns: int | None = None
 
-    def begin(self, fs_hz, t0_ns, names, directions, axes, record_len, records_per_value):
+    def begin(self, fs_hz, t0_ns, names, weightings, record_len, records_per_value):
         self.fs, self.names = fs_hz, list(names)
         self.stride = max(1, round(fs_hz / SERIES_RATE_HZ))
         self.record_len, self.per_value = record_len, records_per_value
@@ -116,20 +116,11 @@ class _Pass:
             self.fields.append(field)
         n = len(names)
         # (weighting, rows, integration time): ISO 2631 running RMS per ISO weighting, then
-        # EN 12299 Cc per EN weighting
-        iso: dict[str, list[int]] = {}
-        for i, d in enumerate(directions):
-            for w in standards.DIRECTION_WEIGHTINGS[d]:
-                iso.setdefault(w, []).append(i)
-        en: dict[str, list[int]] = {}
-        for i, (d, a) in enumerate(zip(directions, axes)):
-            en.setdefault(standards.en12299_weighting(a or standards.DIRECTION_AXIS[d]),
-                          []).append(i)
-        self.specs = ([(w, rows, standards.ISO2631_RUNNING_S) for w, rows in iso.items()]
-                      + [(w, rows, standards.EN12299_RMS_S) for w, rows in en.items()])
-        # one filter bank for every signal: one FFT of the samples serves every weighting
-        self.weighting = standards.StreamingWeighting(
-            list(dict.fromkeys(w for w, _, _ in self.specs)), fs_hz, (n,))
+        # EN 12299 Cc per EN weighting, of the stream's weighted samples
+        en_names = set(standards.EN12299_AXIS_WEIGHTINGS.values())
+        iso = {w: rows for w, rows in weightings.items() if w not in en_names}
+        self.specs = [(w, rows, standards.EN12299_RMS_S if w in en_names
+                       else standards.ISO2631_RUNNING_S) for w, rows in weightings.items()]
         self.running = [standards.StreamingRunningRms(round(tau * fs_hz), (len(rows),))
                         for _, rows, tau in self.specs]
         self.iso = iso
@@ -180,7 +171,6 @@ class _Pass:
         for r in range(self._segment_records, self._segment_fed // L):
             self._spans.append((self._time_ns(r * L), self._time_ns((r + 1) * L)))
         self._segment_records = self._segment_fed // L
-        self._emit(self.weighting.process(samples))
 
     def gap(self, t0_ns):
         """The samples fed from now on follow a gap; the first of them is at ``t0_ns`` [ns]."""
@@ -190,9 +180,6 @@ class _Pass:
             self._starts.append(self._fed)
             self._origins.append(int(t0_ns))
         self._segment_fed = self._segment_records = 0
-
-    def end(self):
-        self._emit(self.weighting.finish())
 
     def _pieces(self, first, stop):
         """(first, stop, segment's first index, its log time) of the parts of the stream
@@ -205,10 +192,10 @@ class _Pass:
                 yield first, end, self._starts[i], self._origins[i]
             first, i = end, i + 1
 
-    def _emit(self, weighted):
-        """Weighted accelerations {weighting: (signals, m)} [m/s^2] to the running RMS."""
-        outputs = [r.feed((weighted[w] if len(rows) == self.n else weighted[w][rows]) ** 2)
-                   for r, (w, rows, _) in zip(self.running, self.specs)]
+    def weighted(self, weighted):
+        """The next weighted accelerations {weighting: (its rows, m)} [m/s^2] to the running
+        RMS, and the series out."""
+        outputs = [r.feed(weighted[w] ** 2) for r, (w, _, _) in zip(self.running, self.specs)]
         m = outputs[0].shape[-1]
         if not m:
             return

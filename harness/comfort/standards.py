@@ -441,24 +441,51 @@ class StreamingWeighting:
     FIR_DELAY_SAMPLES, each call returns the samples up to that delay before the end of the input,
     and :meth:`finish` returns the rest.  All weightings share one FFT of the input and keep their
     kernel spectra per FFT size; the state is the last ``len(taps) - 1`` input samples.
+
+    ``rows`` (optional, signals on one leading axis) gives the rows each weighting is computed on,
+    {name: row indices}: its output then holds those rows only (default: every row).
+    ``batched`` holds the blocks back until there are at least four FIR lengths (and 2^16
+    samples) of them, so that each FFT serves many samples: ``process`` then returns nothing
+    for most blocks, and more for the block that completes a batch.
     """
 
-    def __init__(self, names, fs_hz: float, leading_shape=()):
+    def __init__(self, names, fs_hz: float, leading_shape=(), rows=None, batched: bool = False):
         self.taps = {}
-        self._alias = {}  # name -> name of the identical filter that is computed
+        self._rows = {}  # name -> rows it is computed on (None: every row)
+        self._alias = {}  # name -> name of the identical filter on the same rows that is computed
         for n in names:
             taps = fir_taps(n, fs_hz)
-            same = next((m for m, t in self.taps.items() if np.array_equal(t, taps)), None)
+            r = None if rows is None else list(rows[n])
+            if r is not None and r == list(range(leading_shape[0])):
+                r = None
+            same = next((m for m, t in self.taps.items()
+                         if self._rows[m] == r and np.array_equal(t, taps)), None)
             if same is None:
                 self.taps[n] = taps
+                self._rows[n] = r
             self._alias[n] = same or n
         self.n_taps = next(iter(self.taps.values())).size
         self._history = np.zeros(tuple(leading_shape) + (self.n_taps - 1,))
         self._spectra: dict[int, dict[str, np.ndarray]] = {}
         self._to_drop = FIR_DELAY_SAMPLES
+        self._batch = max(4 * self.n_taps, 1 << 16) if batched else 0
+        self._pending: list[np.ndarray] = []
+        self._pending_n = 0
 
     def process(self, x_m_s2):
         """Weighted accelerations after the next block, {name: array} [m/s^2]."""
+        if self._batch:
+            self._pending.append(x_m_s2)
+            self._pending_n += x_m_s2.shape[-1]
+            if self._pending_n < self._batch:
+                lead = self._history.shape[:-1]
+                return {name: np.zeros((lead if self._rows[c] is None
+                                        else (len(self._rows[c]),)) + (0,))
+                        for name, c in self._alias.items()}
+            x_m_s2, self._pending, self._pending_n = np.concatenate(self._pending, -1), [], 0
+        return self._weigh(x_m_s2)
+
+    def _weigh(self, x_m_s2):
         n = x_m_s2.shape[-1]
         x = np.concatenate((self._history, x_m_s2), axis=-1)
         self._history = x[..., x.shape[-1] - (self.n_taps - 1):]
@@ -468,13 +495,18 @@ class StreamingWeighting:
         spectrum = rfft(x, n_fft, axis=-1)
         lo = self.n_taps - 1 + min(self._to_drop, n)
         self._to_drop -= min(self._to_drop, n)
-        out = {k: irfft(spectrum * h, n_fft, axis=-1, overwrite_x=True)[..., lo:self.n_taps - 1 + n]
+        out = {k: irfft((spectrum if self._rows[k] is None else spectrum[self._rows[k]]) * h,
+                        n_fft, axis=-1, overwrite_x=True)[..., lo:self.n_taps - 1 + n]
                for k, h in self._spectra[n_fft].items()}
         return {name: out[computed] for name, computed in self._alias.items()}
 
     def finish(self):
-        """The last weighted samples, held back by the delay, {name: array} [m/s^2]."""
-        return self.process(np.zeros(self._history.shape[:-1] + (FIR_DELAY_SAMPLES,)))
+        """The last weighted samples, held back by the delay (and a batch), {name: array}
+        [m/s^2]."""
+        tail = np.zeros(self._history.shape[:-1] + (FIR_DELAY_SAMPLES,))
+        x = np.concatenate(self._pending + [tail], axis=-1)
+        self._pending, self._pending_n = [], 0
+        return self._weigh(x)
 
 
 class _RunningMax:
@@ -519,8 +551,11 @@ class ComfortAccumulator:
     vehicle_axis : {"x", "y", "z"}, optional
         The EN 12299 axis the signals stand for (default: z for vertical, y for horizontal).
 
-    Blocks are buffered to at least four FIR lengths before weighting so the FFT convolution
-    stays efficient; memory is bounded by that buffer and one value per 5 s.
+    Fed raw accelerations (:meth:`feed`), it weights them itself, batched (four FIR lengths
+    before each FFT convolution, :class:`StreamingWeighting`); fed weighted ones
+    (:meth:`feed_weighted`, as the caller's :class:`StreamingWeighting` gives them, its
+    :meth:`~StreamingWeighting.finish` included), it shares them with whatever else uses them.
+    Memory is bounded by that batch and one value per 5 s.
     """
 
     def __init__(self, fs_hz: float, direction: str, n_signals: int,
@@ -536,7 +571,7 @@ class ComfortAccumulator:
             raise UserError(f"EN 12299 axis {self.vehicle_axis} is not {direction}")
         self.names = (*self.iso_names, self.en_name)
         shape = (n_signals,)
-        self._filters = StreamingWeighting(self.names, fs_hz, shape)
+        self._filters: StreamingWeighting | None = None  # its own, once fed raw samples
         self._sum2 = {n: np.zeros(shape) for n in self.iso_names}
         self._sum4 = {n: np.zeros(shape) for n in self.iso_names}
         self.settling_s = {n: settling_time_s(n) for n in self.names}
@@ -548,27 +583,20 @@ class ComfortAccumulator:
         self._n_block = int(round(EN12299_RMS_S * fs_hz))
         self._block_tail = np.zeros(shape + (0,))  # squares of the incomplete 5 s block
         self._block_rms: list[np.ndarray] = []
-        self._pending: list[np.ndarray] = []
-        self._pending_n = 0
-        self._min_batch = max(4 * self._filters.n_taps, 1 << 16)
         self._finished = False
         self.n_samples = 0
 
     def feed(self, x_m_s2):
-        """Add the next samples, shape (n_signals, n) [m/s^2]."""
-        self._pending.append(x_m_s2)
-        self._pending_n += x_m_s2.shape[-1]
-        if self._pending_n >= self._min_batch:
-            self._flush()
+        """Add the next samples, shape (n_signals, n) [m/s^2], weighted here."""
+        if self._filters is None:
+            self._filters = StreamingWeighting(self.names, self.fs_hz, self._cc.maximum.shape,
+                                               batched=True)
+        self.feed_weighted(self._filters.process(x_m_s2))
 
-    def _flush(self):
-        if not self._pending_n:
-            return
-        x = np.concatenate(self._pending, axis=-1)
-        self._pending, self._pending_n = [], 0
-        self._consume(self._filters.process(x))
-
-    def _consume(self, weighted):
+    def feed_weighted(self, weighted):
+        """Add the next weighted samples, {name: (n_signals, m)} for each of :attr:`names`
+        (other keys ignored) [m/s^2]: the signals' whole weighted stream, block after block,
+        instead of :meth:`feed`."""
         self.n_samples += weighted[self.names[0]].shape[-1]
         for name in self.iso_names:
             aw = weighted[name]
@@ -588,8 +616,8 @@ class ComfortAccumulator:
     def _finish(self):
         if not self._finished:
             self._finished = True
-            self._flush()
-            self._consume(self._filters.finish())
+            if self._filters is not None:
+                self.feed_weighted(self._filters.finish())
 
     def five_second_rms(self) -> np.ndarray:
         """(n_signals, m) consecutive 5 s RMS values of the EN 12299-weighted signals; ends the
