@@ -132,6 +132,8 @@ class _Group:
     wz: ride_index.WzAccumulator | None = None
     records: RecordBuffer | None = None
     comfort: standards.ComfortAccumulator | None = None
+    #: where the group's signals are among the rows of each of its weightings (None: all)
+    picks: dict = field(default_factory=dict)
 
     def feed(self, samples: np.ndarray) -> None:
         """Uniform samples of the group's signals, (signals, n) [m/s^2], to Wz."""
@@ -142,14 +144,14 @@ class _Group:
         if self.wz is not None:
             self.wz.feed(complete)
 
-    def feed_weighted(self, weighted: dict, rows: dict) -> None:
-        """The next weighted samples of every signal, {name: (len(rows[name]), m)} [m/s^2], to
-        the ISO 2631 and EN 12299 accumulators (the group's rows of its weightings)."""
-        mine = {}
-        for name in self.comfort.names:
-            w, r = weighted[name], rows[name]
-            mine[name] = w if r == self.rows else w[[r.index(i) for i in self.rows]]
-        self.comfort.feed_weighted(mine)
+    def feed_weighted(self, weighted: dict) -> dict:
+        """The next weighted samples of every signal, {name: (its rows, m)} [m/s^2], to the ISO
+        2631 and EN 12299 accumulators (the group's rows of its weightings); returns their
+        running RMS, {name: (group's signals, m)} [m/s^2]
+        (:meth:`~railride.comfort.standards.ComfortAccumulator.feed_weighted`)."""
+        return self.comfort.feed_weighted({
+            name: weighted[name] if self.picks[name] is None else weighted[name][self.picks[name]]
+            for name in self.comfort.names})
 
 
 def check_options(direction: str, method: str, record_s: float, window_s: float | None) -> None:
@@ -183,16 +185,18 @@ class IndexStream:
     Each signal is weighted once per weighting (:class:`~railride.comfort.standards.
     StreamingWeighting`, one FFT of the samples for all of them): the ISO 2631 and EN 12299
     accumulators of the report and the listener's running series take the same weighted
-    samples.  With a listener they are weighted block by block as the samples come (its series
-    lag no more than the blocks), without one in batches of four FIR lengths.
+    samples, and the listener's series are the accumulators' running RMS (whose settled maxima
+    are MTVV and Cc max).  With a listener the samples are weighted block by block as they come
+    (its series lag no more than the blocks), without one in batches of four FIR lengths.
 
     ``listener`` (optional) gets ``begin(fs_hz, t0_ns, names, weightings, record_len,
     records_per_value)`` once the sample rate is known (``weightings``: {weighting: the rows
     (fields) it is computed on}, ISO 8041's then EN 12299's; ``record_len`` samples per record;
     ``records_per_value`` records per Wz value: the records of a window, or 1), ``feed(samples)``
-    with every block of uniform samples (fields, n) [m/s^2], ``weighted(values)`` with the
-    weighted samples that follow ({weighting: (its rows, m)} [m/s^2], up to the FIR's delay
-    behind the samples fed; the rest once the stream ends), ``gap(t0_ns)`` before the samples
+    with every block of uniform samples (fields, n) [m/s^2], ``series(values)`` with the running
+    RMS of the weighted samples that follow ({weighting: (its rows, m)} [m/s^2]: ISO 2631-1's
+    1 s running RMS for an ISO 8041 weighting, EN 12299's Cc(t), 5 s, for an EN 12299 one; up to
+    the FIR's delay behind the samples fed, the rest once the stream ends), ``gap(t0_ns)`` before the samples
     that follow a gap (the log time of the first of them [ns]: samples after it continue from
     there) and ``wz(values)`` as soon as Wz values are complete ({"quality": (fields, m),
     "comfort": ...} [-], for the next m windows, or records without a window: only complete
@@ -228,20 +232,37 @@ class IndexStream:
         for after_gap, xu in sampler.feed_segments(t_ns, x):
             if not self.groups:
                 self._begin(fields)
-            weighted = self._weighting.process(xu) if xu.shape[1] else None
             for g in self.groups:
                 if after_gap:
                     g.records.reset()  # no record spans a gap
                 if xu.shape[1]:
                     g.feed(xu if len(g.rows) == xu.shape[0] else xu[g.rows])
-                    g.feed_weighted(weighted, self._rows)
             if listener is not None:
                 if after_gap:
                     listener.gap(sampler.segment_t0_ns)
                 if xu.shape[1]:
                     listener.feed(xu)
-                    listener.weighted(weighted)
+            if xu.shape[1]:
+                self._feed_weighted(self._weighting.process(xu))
+            if listener is not None:
                 self._send_wz()
+
+    def _feed_weighted(self, weighted: dict) -> None:
+        """Weighted samples {weighting: (its rows, m)} [m/s^2] to the groups' accumulators, and
+        their running RMS to the listener."""
+        running = [g.feed_weighted(weighted) for g in self.groups]
+        if self.listener is None:
+            return
+        series = {}
+        for name, rows in self._rows.items():
+            parts = [(g.picks[name], r[name]) for g, r in zip(self.groups, running) if name in r]
+            if parts[0][0] is None:
+                series[name] = parts[0][1]
+                continue
+            series[name] = np.empty((len(rows), parts[0][1].shape[-1]))
+            for pick, values in parts:
+                series[name][pick] = values
+        self.listener.series(series)
 
     def _begin(self, fields: list[str]) -> None:
         """The sample rate is known: the groups, the weighting of every signal, the listener."""
@@ -250,6 +271,10 @@ class IndexStream:
                                    self.window_s)
         directions = [_direction_of(f, self.direction, self.axes) for f in fields]
         self._rows = weighting_rows(directions, [(self.axes or {}).get(f) for f in fields])
+        for g in self.groups:
+            g.picks = {name: None if self._rows[name] == g.rows
+                       else [self._rows[name].index(i) for i in g.rows]
+                       for name in g.comfort.names}
         self._weighting = standards.StreamingWeighting(
             list(self._rows), fs, (len(fields),), self._rows, batched=self.listener is None)
         if self.listener is not None:
@@ -294,11 +319,7 @@ class IndexStream:
         if self._ended or not self.groups:
             return
         self._ended = True
-        weighted = self._weighting.finish()
-        for g in self.groups:
-            g.feed_weighted(weighted, self._rows)
-        if self.listener is not None:
-            self.listener.weighted(weighted)
+        self._feed_weighted(self._weighting.finish())
 
     def analysis(self, prefix: str, name: str, messages: int, *, recovery: Recovery | None = None,
                  field_units: Mapping[str, str] | None = None,

@@ -115,15 +115,12 @@ class _Pass:
                 field, k = f"{base}_{k}", k + 1
             self.fields.append(field)
         n = len(names)
-        # (weighting, rows, integration time): ISO 2631 running RMS per ISO weighting, then
-        # EN 12299 Cc per EN weighting, of the stream's weighted samples
+        # the rows of each weighting's series: ISO 2631 running RMS of the ISO weightings, each
+        # a topic, and EN 12299 Cc of the EN weightings, together one
         en_names = set(standards.EN12299_AXIS_WEIGHTINGS.values())
         iso = {w: rows for w, rows in weightings.items() if w not in en_names}
-        self.specs = [(w, rows, standards.EN12299_RMS_S if w in en_names
-                       else standards.ISO2631_RUNNING_S) for w, rows in weightings.items()]
-        self.running = [standards.StreamingRunningRms(round(tau * fs_hz), (len(rows),))
-                        for _, rows, tau in self.specs]
         self.iso = iso
+        self.en = {w: rows for w, rows in weightings.items() if w in en_names}
         notes = {"sample_rate_hz": f"{fs_hz / self.stride:.9g}",
                  "sampling": f"every {self.stride}th value of the {fs_hz:.9g} Hz series, exactly "
                              f"(not averaged), from the first sample of each gap-free segment"}
@@ -192,21 +189,19 @@ class _Pass:
                 yield first, end, self._starts[i], self._origins[i]
             first, i = end, i + 1
 
-    def weighted(self, weighted):
-        """The next weighted accelerations {weighting: (its rows, m)} [m/s^2] to the running
-        RMS, and the series out."""
-        outputs = [r.feed(weighted[w] ** 2) for r, (w, _, _) in zip(self.running, self.specs)]
-        m = outputs[0].shape[-1]
+    def series(self, running):
+        """The next running RMS values {weighting: (its rows, m)} [m/s^2] (ISO 2631-1's 1 s,
+        EN 12299's Cc), out at :data:`SERIES_RATE_HZ`."""
+        m = next(iter(running.values())).shape[-1]
         if not m:
             return
         if self.samples:
             raw = np.concatenate(self._raw, axis=-1)
             self._raw = [raw[:, m:]]
         cc = np.empty((self.n, m))
-        n_iso = len(self.iso)
-        columns = list(outputs[:n_iso])
-        for (_, rows, _), out in zip(self.specs[n_iso:], outputs[n_iso:]):
-            cc[rows] = out
+        columns = [running[w] for w in self.iso]
+        for w, rows in self.en.items():
+            cc[rows] = running[w]
         columns.append(cc)
         series = np.vstack(columns)
         writer, a = self.annotator.writer, self._written

@@ -509,33 +509,6 @@ class StreamingWeighting:
         return self._weigh(x)
 
 
-class _RunningMax:
-    """Maximum of the running RMS over n samples across blocks, over the windows that start at
-    or after sample ``first_start`` (the settling time); keeps the last n - 1 squares."""
-
-    def __init__(self, n_window: int, leading_shape, first_start: int = 0):
-        self.n = n_window
-        self.first_start = first_start
-        self._tail = np.zeros(tuple(leading_shape) + (0,))
-        self._seen = 0  # samples fed so far
-        self.maximum = np.full(tuple(leading_shape), np.nan)
-
-    def feed(self, a_squared):
-        squares = np.concatenate((self._tail, a_squared), axis=-1)
-        start = self._seen - self._tail.shape[-1]  # sample index of squares[..., 0]
-        self._seen += a_squared.shape[-1]
-        c = np.empty(squares.shape[:-1] + (squares.shape[-1] + 1,))
-        c[..., 0] = 0.0
-        np.cumsum(squares, axis=-1, out=c[..., 1:])
-        # window j covers squares[j:j + n], its sum is c[j + n] - c[j]; windows from first_start
-        windows, first = c.shape[-1] - self.n, max(0, self.first_start - start)
-        if windows > first:
-            sums = c[..., self.n + first:] - c[..., first:windows]
-            peak = np.sqrt(np.max(sums, axis=-1).clip(0) / self.n)
-            self.maximum = np.fmax(self.maximum, peak)
-        self._tail = squares[..., max(0, squares.shape[-1] - (self.n - 1)):]
-
-
 class ComfortAccumulator:
     """Streams ISO 2631-1 and EN 12299 quantities for signals of one direction.
 
@@ -575,11 +548,11 @@ class ComfortAccumulator:
         self._sum2 = {n: np.zeros(shape) for n in self.iso_names}
         self._sum4 = {n: np.zeros(shape) for n in self.iso_names}
         self.settling_s = {n: settling_time_s(n) for n in self.names}
-        self._running = {n: _RunningMax(max(1, int(round(ISO2631_RUNNING_S * fs_hz))), shape,
-                                        int(np.ceil(self.settling_s[n] * fs_hz - 1e-9)))
-                         for n in self.iso_names}
-        self._cc = _RunningMax(int(round(EN12299_RMS_S * fs_hz)), shape,
-                               int(np.ceil(self.settling_s[self.en_name] * fs_hz - 1e-9)))
+        self._running = {n: StreamingRunningRms(
+            max(1, int(round(ISO2631_RUNNING_S * fs_hz))), shape,
+            int(np.ceil(self.settling_s[n] * fs_hz - 1e-9))) for n in self.iso_names}
+        self._cc = StreamingRunningRms(int(round(EN12299_RMS_S * fs_hz)), shape,
+                                       int(np.ceil(self.settling_s[self.en_name] * fs_hz - 1e-9)))
         self._n_block = int(round(EN12299_RMS_S * fs_hz))
         self._block_tail = np.zeros(shape + (0,))  # squares of the incomplete 5 s block
         self._block_rms: list[np.ndarray] = []
@@ -596,22 +569,29 @@ class ComfortAccumulator:
     def feed_weighted(self, weighted):
         """Add the next weighted samples, {name: (n_signals, m)} for each of :attr:`names`
         (other keys ignored) [m/s^2]: the signals' whole weighted stream, block after block,
-        instead of :meth:`feed`."""
+        instead of :meth:`feed`.
+
+        Returns the running RMS at those samples, {name: (n_signals, m)} [m/s^2]: the ISO
+        2631-1 running RMS (1 s) of each ISO 8041 weighting, EN 12299 Cc(t) (5 s) of the EN
+        12299 one, whose settled maxima are the MTVV and Cc max.
+        """
         self.n_samples += weighted[self.names[0]].shape[-1]
+        running = {}
         for name in self.iso_names:
             aw = weighted[name]
             sq = aw * aw
             self._sum2[name] += np.sum(sq, axis=-1)
             self._sum4[name] += np.sum(sq * sq, axis=-1)
-            self._running[name].feed(sq)
+            running[name] = self._running[name].feed(sq)
         sq = weighted[self.en_name] ** 2
-        self._cc.feed(sq)
+        running[self.en_name] = self._cc.feed(sq)
         blocks = np.concatenate((self._block_tail, sq), axis=-1)
         m = blocks.shape[-1] // self._n_block
         if m:
             b = blocks[..., : m * self._n_block].reshape(blocks.shape[:-1] + (m, self._n_block))
             self._block_rms.append(np.sqrt(np.mean(b, axis=-1)))
         self._block_tail = blocks[..., m * self._n_block:]
+        return running
 
     def _finish(self):
         if not self._finished:
@@ -663,11 +643,16 @@ class ComfortAccumulator:
 
 class StreamingRunningRms:
     """Running RMS over the last n samples, sample by sample across blocks, the signal taken as
-    zero before its start (as :func:`running_rms`); keeps the last n - 1 squares."""
+    zero before its start (as :func:`running_rms`), and its :attr:`maximum` over the windows
+    that start at or after sample ``first_start`` (the settling time, as
+    :func:`settled_maximum`; NaN while there is none); keeps the last n - 1 squares."""
 
-    def __init__(self, n_window: int, leading_shape=()):
+    def __init__(self, n_window: int, leading_shape=(), first_start: int = 0):
         self.n = max(1, int(n_window))
         self._tail = np.zeros(tuple(leading_shape) + (self.n - 1,))
+        self._first_counted = first_start + self.n - 1  # the value of the first such window
+        self._seen = 0  # values given so far
+        self.maximum = np.full(tuple(leading_shape), np.nan)
 
     def feed(self, a_squared):
         """Running RMS at each sample of the next block of squares, same shape [m/s^2]."""
@@ -676,4 +661,9 @@ class StreamingRunningRms:
                            axis=-1)
         sums = c[..., self.n:] - c[..., :-self.n]
         self._tail = squares[..., squares.shape[-1] - (self.n - 1):]
-        return np.sqrt(np.maximum(sums, 0.0) / self.n)
+        rms = np.sqrt(np.maximum(sums, 0.0) / self.n)
+        first = max(0, self._first_counted - self._seen)
+        if first < rms.shape[-1]:
+            self.maximum = np.fmax(self.maximum, np.max(rms[..., first:], axis=-1))
+        self._seen += rms.shape[-1]
+        return rms
