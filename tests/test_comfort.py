@@ -268,6 +268,32 @@ def test_comfort_scales_follow_en_12299():
     assert c.scale_words(float("nan"), c.CC_SCALE) == "undefined"
 
 
+def assert_equals_array_functions(result, x, fs, iso_names, axis):
+    """``result`` (one signal's {"iso2631": ..., "en12299": ...}, streamed) against the
+    whole-array functions on its samples ``x``: the ISO 2631-1 quantities of each of
+    ``iso_names`` and the EN 12299 ones of vehicle axis ``axis``."""
+    for name in iso_names:
+        aw = c.weight(x, fs, name)
+        iso = result["iso2631"][name]
+        # same arithmetic in a different order (FFT sizes, cumulative sums): 1e-9
+        assert iso["rms_m_s2"] == pytest.approx(np.sqrt(np.mean(aw**2)), rel=1e-9)
+        assert iso["mtvv_m_s2"] == pytest.approx(c.settled_maximum(
+            c.running_rms(aw, fs), fs, 1.0, c.settling_time_s(name)), rel=1e-9)
+        assert iso["mtvv_m_s2"] == pytest.approx(c.mtvv(x, fs, name), rel=1e-9)
+        assert iso["vdv_m_s1_75"] == pytest.approx((np.sum(aw**4) / fs) ** 0.25, rel=1e-9)
+    en = result["en12299"]
+    assert en["weighting"] == c.get_weighting(c.en12299_weighting(axis)).label
+    assert en["cc_max_m_s2"] == pytest.approx(c.settled_maximum(
+        c.continuous_comfort(x, fs, axis), fs, 5.0, en["cc_settling_s"]), rel=1e-9)
+    assert en["cc_max_m_s2"] == pytest.approx(
+        c.en12299_comfort(fs, **{f"{axis}_m_s2": x})["cc_max_m_s2"][axis], rel=1e-9)
+    n_mv, _ = c.mean_comfort(*[c.five_second_rms(x, fs, axis) if a == axis else None
+                               for a in "xyz"])
+    assert en["n_mv"] == pytest.approx(n_mv, rel=1e-9)
+    assert en["n_mv_partial"] is True
+    assert len(en["n_mv_5min"]) == x.size // int(300 * fs)
+
+
 def test_streaming_accumulator_equals_array_functions(rng):
     fs = 100.0
     x = rng.standard_normal((2, 40_000)) * [[0.1], [0.3]]
@@ -275,26 +301,69 @@ def test_streaming_accumulator_equals_array_functions(rng):
     for piece in np.array_split(x, [3, 100, 7000, 20_000], axis=1):
         acc.feed(piece)
     result = acc.result()
+    assert result[0]["en12299"]["weighting"] == "Wb (EN 12299:2009 Table A.1)"
     for i in range(2):
-        for name in ("Wb", "Wk"):
-            aw = c.weight(x[i], fs, name)
-            iso = result[i]["iso2631"][name]
-            # same arithmetic in a different order (FFT sizes, cumulative sums): 1e-9
-            assert iso["rms_m_s2"] == pytest.approx(np.sqrt(np.mean(aw**2)), rel=1e-9)
-            assert iso["mtvv_m_s2"] == pytest.approx(c.settled_maximum(
-                c.running_rms(aw, fs), fs, 1.0, c.settling_time_s(name)), rel=1e-9)
-            assert iso["mtvv_m_s2"] == pytest.approx(c.mtvv(x[i], fs, name), rel=1e-9)
-            assert iso["vdv_m_s1_75"] == pytest.approx((np.sum(aw**4) / fs) ** 0.25, rel=1e-9)
-        en = result[i]["en12299"]
-        assert en["weighting"] == "Wb (EN 12299:2009 Table A.1)"
-        assert en["cc_max_m_s2"] == pytest.approx(c.settled_maximum(
-            c.continuous_comfort(x[i], fs, "z"), fs, 5.0, en["cc_settling_s"]), rel=1e-9)
-        assert en["cc_max_m_s2"] == pytest.approx(
-            c.en12299_comfort(fs, z_m_s2=x[i])["cc_max_m_s2"]["z"], rel=1e-9)
-        n_mv, _ = c.mean_comfort(a_z_5s=c.five_second_rms(x[i], fs, "z"))
-        assert en["n_mv"] == pytest.approx(n_mv, rel=1e-9)
-        assert en["n_mv_partial"] is True
-        assert len(en["n_mv_5min"]) == 1
+        assert_equals_array_functions(result[i], x[i], fs, ("Wb", "Wk"), "z")
+
+
+class _Series:
+    """A listener of an IndexStream that keeps the running RMS series it is given."""
+
+    def begin(self, fs_hz, t0_ns, names, weightings, record_len, records_per_value):
+        self.rows = weightings
+        self.parts = {w: [] for w in weightings}
+
+    def feed(self, samples):
+        pass
+
+    def series(self, values):
+        for w, v in values.items():
+            self.parts[w].append(v)
+
+    def gap(self, t0_ns):
+        pass
+
+    def wz(self, values):
+        pass
+
+
+@pytest.mark.parametrize("channels", [False, True], ids=["report", "with-channels"])
+def test_the_report_and_the_channels_equal_the_array_functions(rng, channels):
+    """The report of an IndexStream (what `railride wz` and a run's record give: the stream
+    weights each signal once and its accumulators share the weighted samples and running sums
+    with the channels) against the whole-array ISO 2631-1 / EN 12299 functions, for x, y and z
+    signals of one topic fed in ragged blocks, batched (no listener) or block by block; and the
+    channels' series, ISO 2631-1 running RMS and EN 12299 Cc(t), against running_rms of the
+    weighted signal and continuous_comfort."""
+    from railride.comfort.analysis import IndexStream
+
+    fs = 100.0
+    x = rng.standard_normal((3, 31_000)) * [[0.1], [0.2], [0.3]]
+    fields = ["ax", "ay", "az"]
+    listener = _Series() if channels else None
+    stream = IndexStream(axes=dict(zip(fields, "xyz")), listener=listener)
+    t_ns = np.arange(x.shape[1]) * 10_000_000
+    cuts = [0, 3, 700, 7000, 7001, 20_000, x.shape[1]]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        stream.feed(fields, t_ns[a:b], x[:, a:b])
+    signals = stream.analysis("t.", "t", x.shape[1]).signals
+    for i, axis in enumerate("xyz"):
+        iso = ("Wb", "Wk") if axis == "z" else ("Wd",)
+        assert set(signals[i]["iso2631"]) == set(iso)
+        assert_equals_array_functions(signals[i], x[i], fs, iso, axis)
+    if listener is None:
+        return
+    for w, rows in listener.rows.items():
+        series = np.concatenate(listener.parts[w], axis=-1)
+        for j, i in enumerate(rows):
+            if w.startswith("EN12299:"):
+                expected = c.continuous_comfort(x[i], fs, "xyz"[i])
+            else:
+                expected = c.running_rms(c.weight(x[i], fs, w), fs)
+            # the same sums in another order (block FFTs, cumulative sums per block): 1e-9 of
+            # the series' scale
+            np.testing.assert_allclose(series[j], expected, rtol=0,
+                                       atol=1e-9 * expected.max())
 
 
 def test_unknown_weighting_is_a_user_error():
