@@ -33,6 +33,8 @@ non-overlapping records of ``record_s`` seconds (an incomplete tail is dropped).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.signal import get_window
 
@@ -436,18 +438,42 @@ def per_line_mask(f_lines):
 class RecordStatistics:
     """Per-record quantities from which the energy and per-line forms are combined.
 
-    Built from the unwindowed line amplitudes and the Hann periodogram of records, both of shape
-    (..., n_records, n_lines).  ``energy`` is ``2 Σ_k w_k B_k^2 G1_k df`` and ``per_line`` is
-    ``Σ_k (A_k B_k)^3``, in cm/s^2 units, one value per record [-].
+    Built from the unwindowed line amplitudes and the Hann periodogram of records of
+    ``record_len`` samples at ``fs_hz``, both of shape (..., n_records, n_lines).  ``energy`` is
+    ``2 Σ_k w_k B_k^2 G1_k df`` and ``per_line`` is ``Σ_k (A_k B_k)^3``, in cm/s^2 units, one
+    value per record [-].
     """
 
-    def __init__(self, amplitudes_m_s2, psd_m2_s4_per_hz, f_lines, record_s, index, direction):
-        b = weighting(f_lines, index, direction)
-        w = band_weights(f_lines, record_s) / record_s
-        self.energy = 2.0 * _CM_PER_M**2 * np.sum(w * b**2 * psd_m2_s4_per_hz, axis=-1)
-        mask = per_line_mask(f_lines)
+    def __init__(self, amplitudes_m_s2, psd_m2_s4_per_hz, record_len: int, fs_hz: float,
+                 index: str, direction: str):
+        energy_weights, mask, b_masked = _line_weights(record_len, fs_hz, index, direction)
+        self.energy = np.sum(energy_weights * psd_m2_s4_per_hz, axis=-1)
         a_cm = _CM_PER_M * amplitudes_m_s2[..., mask]
-        self.per_line = np.sum((a_cm * b[mask]) ** 3, axis=-1)
+        self.per_line = np.sum((a_cm * b_masked) ** 3, axis=-1)
+
+
+@lru_cache(maxsize=32)
+def _line_weights(record_len: int, fs_hz: float, index: str, direction: str):
+    """What :class:`RecordStatistics` weights the lines of a record with, the same for every
+    record (read-only): ``2 cm^2/m^2 w_k B_k^2 / T`` of the energy form, the per-line form's lines
+    and their B_k."""
+    f_lines = line_frequencies(record_len, fs_hz)
+    b = weighting(f_lines, index, direction)
+    record_s = record_len / fs_hz
+    energy = 2.0 * _CM_PER_M**2 * (band_weights(f_lines, record_s) / record_s) * b**2
+    mask = per_line_mask(f_lines)
+    out = (energy, mask, b[mask])
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
+@lru_cache(maxsize=32)
+def _hann(n: int):
+    """The periodic Hann window of n samples and its sum of squares (read-only) [-]."""
+    w = get_window("hann", n, fftbins=True)
+    w.flags.writeable = False
+    return w, float(np.sum(w * w))
 
 
 def record_psd(records_m_s2, fs_hz: float):
@@ -457,8 +483,8 @@ def record_psd(records_m_s2, fs_hz: float):
     window: the density normalisation, so that ``Σ_k G1_k df`` is the record's mean square.
     """
     n = records_m_s2.shape[-1]
-    w = get_window("hann", n, fftbins=True)
-    psd = np.abs(np.fft.rfft(records_m_s2 * w, axis=-1)) ** 2 / (fs_hz * np.sum(w * w))
+    w, w2 = _hann(n)
+    psd = np.abs(np.fft.rfft(records_m_s2 * w, axis=-1)) ** 2 / (fs_hz * w2)
     psd[..., 1:] *= 2.0
     if n % 2 == 0:
         psd[..., -1] /= 2.0
@@ -545,7 +571,7 @@ def wz_from_signal(x_m_s2, fs_hz: float, index: str, direction: str = "vertical"
     f_lines = line_frequencies(n_rec, fs_hz)
     amplitudes = line_amplitudes(records)
     psd = record_psd(records, fs_hz)
-    stats = RecordStatistics(amplitudes, psd, f_lines, n_rec / fs_hz, index, direction)
+    stats = RecordStatistics(amplitudes, psd, n_rec, fs_hz, index, direction)
     psd_mean = np.mean(psd, axis=-2)
     return combine(np.mean(stats.energy, axis=-1), np.mean(stats.per_line, axis=-1), psd_mean,
                    f_lines, n_rec / fs_hz, index, direction, method)
@@ -632,7 +658,7 @@ class WzAccumulator:
         amplitudes = line_amplitudes(records_m_s2)
         psd = record_psd(records_m_s2, self.fs_hz)
         for index in INDICES:
-            stats = RecordStatistics(amplitudes, psd, self.f_lines, self.record_s, index,
+            stats = RecordStatistics(amplitudes, psd, self.record_len, self.fs_hz, index,
                                      self.direction)
             self._energy[index].append(stats.energy)
             self._per_line[index].append(stats.per_line)
