@@ -657,11 +657,14 @@ class StreamingRunningRms:
     def feed(self, a_squared):
         """Running RMS at each sample of the next block of squares, same shape [m/s^2]."""
         squares = np.concatenate((self._tail, a_squared), axis=-1)
-        c = np.concatenate((np.zeros(squares.shape[:-1] + (1,)), np.cumsum(squares, axis=-1)),
-                           axis=-1)
-        sums = c[..., self.n:] - c[..., :-self.n]
+        c = np.empty(squares.shape[:-1] + (squares.shape[-1] + 1,))
+        c[..., 0] = 0.0
+        np.cumsum(squares, axis=-1, out=c[..., 1:])
+        rms = c[..., self.n:] - c[..., :-self.n]  # the sums of the windows, then in place:
+        np.maximum(rms, 0.0, out=rms)
+        rms /= self.n
+        np.sqrt(rms, out=rms)
         self._tail = squares[..., squares.shape[-1] - (self.n - 1):]
-        rms = np.sqrt(np.maximum(sums, 0.0) / self.n)
         first = max(0, self._first_counted - self._seen)
         if first < rms.shape[-1]:
             self.maximum = np.fmax(self.maximum, np.max(rms[..., first:], axis=-1))
