@@ -180,14 +180,14 @@ class IndexStream:
     :class:`~railride.comfort.annotate.RunFeed`, as a sweep's points without a log do): log
     times in, uniform samples (:class:`~railride.log.reader.UniformSampler`, gaps kept) out to
     the Wz, ISO 2631-1 and EN 12299 accumulators and to the ``listener``.  Memory is bounded by
-    the accumulators' buffers and a few numbers per record.
+    the weighting's batch (or a block), the accumulators' buffers and a few numbers per record.
 
     Each signal is weighted once per weighting (:class:`~railride.comfort.standards.
-    StreamingWeighting`, one FFT of the samples for all of them): the ISO 2631 and EN 12299
-    accumulators of the report and the listener's running series take the same weighted
-    samples, and the listener's series are the accumulators' running RMS (whose settled maxima
-    are MTVV and Cc max).  With a listener the samples are weighted block by block as they come
-    (its series lag no more than the blocks), without one in batches of four FIR lengths.
+    StreamingWeighting`, one FFT of the samples for all of them): the report's ISO 2631 and
+    EN 12299 accumulators take the weighted samples, and the listener's series are their
+    running RMS (whose settled maxima are MTVV and Cc max).  With a listener the samples are
+    weighted block by block as they come (its series lag no more than the blocks), without one
+    in batches of four FIR lengths.
 
     ``listener`` (optional) gets ``begin(fs_hz, t0_ns, names, weightings, record_len,
     records_per_value)`` once the sample rate is known (``weightings``: {weighting: the rows
@@ -196,11 +196,11 @@ class IndexStream:
     with every block of uniform samples (fields, n) [m/s^2], ``series(values)`` with the running
     RMS of the weighted samples that follow ({weighting: (its rows, m)} [m/s^2]: ISO 2631-1's
     1 s running RMS for an ISO 8041 weighting, EN 12299's Cc(t), 5 s, for an EN 12299 one; up to
-    the FIR's delay behind the samples fed, the rest once the stream ends), ``gap(t0_ns)`` before the samples
-    that follow a gap (the log time of the first of them [ns]: samples after it continue from
-    there) and ``wz(values)`` as soon as Wz values are complete ({"quality": (fields, m),
-    "comfort": ...} [-], for the next m windows, or records without a window: only complete
-    ones, an incomplete one never).
+    the FIR's delay behind the samples fed, the rest once the stream ends), ``gap(t0_ns)``
+    before the samples that follow a gap (the log time of the first of them [ns]: samples after
+    it continue from there) and ``wz(values)`` as soon as Wz values are complete ({"quality":
+    (fields, m), "comfort": ...} [-], for the next m windows, or records without a window: only
+    complete ones, an incomplete one never).
     """
 
     def __init__(self, direction: str = "vertical", method: str = "energy",
@@ -270,7 +270,7 @@ class IndexStream:
         self.groups = _make_groups(fields, self.direction, self.axes, fs, self.record_s,
                                    self.window_s)
         directions = [_direction_of(f, self.direction, self.axes) for f in fields]
-        self._rows = weighting_rows(directions, [(self.axes or {}).get(f) for f in fields])
+        self._rows = _weighting_rows(directions, [(self.axes or {}).get(f) for f in fields])
         for g in self.groups:
             g.picks = {name: None if self._rows[name] == g.rows
                        else [self._rows[name].index(i) for i in g.rows]
@@ -302,9 +302,9 @@ class IndexStream:
         values = {k: np.empty((n, stop - first)) for k in ride_index.INDICES}
         for g in self.groups:
             if self.window_s is None:
-                part = g.wz.per_record(self._per_record_method)
+                part = g.wz.per_record(self._per_record_method, first)
                 for k in ride_index.INDICES:
-                    values[k][g.rows] = part[k][:, first:stop]
+                    values[k][g.rows] = part[k][:, :stop - first]
             else:
                 for w in range(first, stop):
                     _, _, v = g.wz.window(self.method, w)
@@ -471,7 +471,7 @@ def _direction_of(field_name: str, direction: str, axes: dict[str, str] | None) 
     return "vertical" if axis == "z" else "horizontal"
 
 
-def weighting_rows(directions: list[str], axes: list[str | None]) -> dict[str, list[int]]:
+def _weighting_rows(directions: list[str], axes: list[str | None]) -> dict[str, list[int]]:
     """The rows (signals) each weighting applies to, {weighting: rows}: ISO 8041's of each
     signal's direction (:data:`~railride.comfort.standards.DIRECTION_WEIGHTINGS`), then EN
     12299's of its axis (its direction's when it has none), each in the order of the signals."""

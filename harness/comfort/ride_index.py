@@ -676,7 +676,11 @@ class WzAccumulator:
         return self._psd_sum / max(self.n_records, 1)
 
     def _series(self, store, index):
-        return np.concatenate(store[index], axis=1)
+        """The values of every record so far, (n_signals, n_records): the store's list joined
+        into one array, which it keeps (joined again only with the records added since)."""
+        if len(store[index]) != 1:
+            store[index] = [np.concatenate(store[index], axis=1)]
+        return store[index][0]
 
     def wz(self, method: str, first: int = 0, stop: int | None = None, psd=None):
         """{"quality": Wz, "comfort": Wz} over records [first, stop), arrays (n_signals,) [-]."""
@@ -705,8 +709,9 @@ class WzAccumulator:
         return (w * rpw * self.record_s, (w + 1) * rpw * self.record_s,
                 self.wz(method, w * rpw, (w + 1) * rpw, psd))
 
-    def per_record(self, method: str):
-        """Wz of each record alone, {"quality": (n_signals, n_records), ...} [-].
+    def per_record(self, method: str, first: int = 0):
+        """Wz of each record alone from record ``first`` on, {"quality": (n_signals, n_records
+        - first), ...} [-].
 
         Only the energy and per-line forms have a per-record value.
         """
@@ -716,5 +721,6 @@ class WzAccumulator:
         out = {}
         for index in INDICES:
             store = self._energy if method == "energy" else self._per_line
-            out[index] = self._series(store, index) ** (0.15 if method == "energy" else 0.1)
+            out[index] = (self._series(store, index)[:, first:]
+                          ** (0.15 if method == "energy" else 0.1))
         return out
