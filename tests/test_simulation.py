@@ -292,7 +292,7 @@ def test_prefetched_track_equals_the_track_computed_on_request():
     # the track kept stays bounded: more by the samples of the engine prefetched last (1024
     # steps of 2 ms), to whole blocks of the generator, than without the prefetch
     ahead = speed * 1024 * 2e-3 / a.track.grid_spacing
-    assert len(a.track._samples) <= len(b.track._samples) + ahead + a.track._block
+    assert a.track.kept <= b.track.kept + ahead + a.track._block
     assert len(with_prefetch) == len(without)
     for (ends_a, signals_a), (ends_b, signals_b) in zip(with_prefetch, without):
         np.testing.assert_array_equal(ends_a, ends_b)

@@ -199,12 +199,15 @@ def test_memory_stays_bounded_on_a_long_run():
     """A long run keeps only the stretch under the vehicle, not the track behind it."""
     gen = TrackGenerator(A_GOOD, 1)
     span = 21.56
-    peak = 0
+    kept = held = 0
     for s in np.arange(0.0, 30_000.0, 0.83):      # 30 km at 300 km/h, 100 Hz steps
         gen(np.array([s, s + span]))
-        peak = max(peak, gen._samples.shape[0])
-    # a few generator blocks of 4096 samples (100 m each), whatever the distance
-    assert peak <= 3 * 4096
+        kept = max(kept, gen.kept)
+        held = max(held, gen._buffer.shape[1])
+    # a few generator blocks of 4096 samples (100 m each), whatever the distance; the buffer
+    # that holds them is twice as long as they need at most (it doubles when they fill half)
+    assert kept <= 3 * 4096
+    assert held <= 6 * 4096
 
 
 # -- FRA and TB/T 3352 (issue 14) ---------------------------------------------------------------

@@ -522,8 +522,11 @@ class _Grid:
         For such an importer these are, to the bit, the times of the single steps before
         blocks were computed ahead; for any other, they differ from its own by rounding.
         """
-        k = np.asarray(k)
         h = self.step_size
+        if type(k) is int:  # one step (a step's check): the same arithmetic on Python floats
+            k0 = 0 if k == 0 else 1 + _TRACK_BLOCK * ((k - 1) // _TRACK_BLOCK)
+            return ((self.start + k0 * h) + h) + h * (k - k0)
+        k = np.asarray(k)
         k0 = np.where(k == 0, 0, 1 + _TRACK_BLOCK * ((k - 1) // _TRACK_BLOCK))
         return ((self.start + k0 * h) + h) + h * (k - k0)
 

@@ -490,20 +490,42 @@ class TrackGenerator:
         """Start the same realisation again from s = 0."""
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
         self._source.start(self._rng)
-        self._first = 0          # grid index of self._samples[0]
-        self._samples = np.empty((0, 2))
+        self._first = 0          # grid index of the first sample kept
+        # the samples kept are columns start .. stop-1 of the buffer: the level [m] and the
+        # slope times the grid spacing [m] (the Hermite tangents), each row contiguous, so that
+        # a block is appended in place and a query gathers from two plain arrays
+        self._buffer = np.empty((2, 2 * self._block))
+        self._start = self._stop = 0
         self._extend()
+
+    @property
+    def kept(self) -> int:
+        """Grid samples kept, from the first one still kept on [-]."""
+        return self._stop - self._start
 
     def _extend(self) -> None:
         """Append one block of samples of [level, slope]."""
-        self._samples = np.vstack([self._samples, self._source.next_block(self._rng)])
+        block = self._source.next_block(self._rng)
+        kept, new = self.kept, len(block)
+        if self._stop + new > self._buffer.shape[1]:
+            # no room after the samples kept: move them to the front, into a buffer twice as
+            # large if they fill more than half of this one
+            buffer = self._buffer
+            if 2 * (kept + new) > buffer.shape[1]:
+                buffer = np.empty((2, 2 * (kept + new)))
+            buffer[:, :kept] = self._buffer[:, self._start:self._stop]
+            self._buffer, self._start, self._stop = buffer, 0, kept
+        stop = self._stop + new
+        self._buffer[0, self._stop:stop] = block[:, 0]
+        np.multiply(block[:, 1], self.grid_spacing, out=self._buffer[1, self._stop:stop])
+        self._stop = stop
 
     def _drop_before(self, u_min: float) -> None:
         """Forget whole blocks behind grid coordinate ``u_min``, keeping one block of margin."""
-        drop = min(int(u_min) - self._first - self._block, len(self._samples))
+        drop = min(int(u_min) - self._first - self._block, self.kept)
         if drop > 0:
             drop -= drop % self._block
-            self._samples = self._samples[drop:]
+            self._start += drop
             self._first += drop
 
     def forget_before(self, s_min: float) -> None:
@@ -518,40 +540,73 @@ class TrackGenerator:
         still start where the last query did; :meth:`forget_before` once they caught up)."""
         s = np.asarray(s, dtype=float)
         u = s / self.grid_spacing
-        lo = float(u.min(initial=np.inf))
-        if lo < self._first or not np.isfinite(u).all():
+        lo, hi = float(u.min(initial=np.inf)), float(u.max(initial=-np.inf))
+        # a NaN makes the minimum NaN
+        if not (lo >= self._first and hi < np.inf):
             raise ValueError(
                 f"track position must be finite and at least {self._first * self.grid_spacing:.3f} m "
                 f"(the stretch still kept) [m]; got {s.min()!r}")
-        while u.max() + 2 >= self._first + len(self._samples):
+        while hi + 2 >= self._first + self.kept:
             self._extend()
             if not keep:
                 self._drop_before(lo)
         if not keep:
             self._drop_before(lo)
-        return hermite(self._samples, u - self._first, self.grid_spacing)
+        kept = self._buffer[:, self._start:self._stop]
+        return hermite(kept[0], kept[1], u - self._first, self.grid_spacing)
 
 
-def hermite(samples: np.ndarray, u: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cubic Hermite interpolant of [level, slope] samples on a uniform grid, and its slope.
+def hermite(level: np.ndarray, tangent: np.ndarray, u: np.ndarray,
+            spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cubic Hermite interpolant of samples on a uniform grid, and its slope.
+
+    ``value = h00 y0 + h10 d0 + h01 y1 + h11 d1`` on each interval (t in [0, 1) from its start,
+    h the Hermite basis, d the tangents), evaluated with the basis terms shared between the
+    value and its slope.
 
     Parameters
     ----------
-    samples
-        (n, 2): level [m] and slope [m/m] at grid points 0 .. n-1.
+    level
+        Level [m] at grid points 0 .. n-1.
+    tangent
+        Slope [m/m] times the grid spacing at the same points [m].
     u
         Positions in grid units (0 <= u < n - 1).
     spacing
         Grid spacing [m].
     """
-    i = np.floor(u).astype(int)
+    i = u.astype(np.intp)          # floor: u >= 0
     t = u - i
-    y0, d0 = samples[i, 0], samples[i, 1] * spacing
-    y1, d1 = samples[i + 1, 0], samples[i + 1, 1] * spacing
-    t2, t3 = t * t, t * t * t
-    value = (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * d0 + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * d1
-    slope = ((6 * t2 - 6 * t) * y0 + (3 * t2 - 4 * t + 1) * d0 + (-6 * t2 + 6 * t) * y1
-             + (3 * t2 - 2 * t) * d1) / spacing
+    y0, d0 = level.take(i), tangent.take(i)
+    y1, d1 = level[1:].take(i), tangent[1:].take(i)
+    t2 = t * t
+    t3 = t2 * t
+    t2x3 = 3 * t2
+    # h00 = p + 1, h01 = -p; on the slope dh00/dt = q, dh01/dt = -q
+    p = 2 * t3
+    p -= t2x3
+    value = p + 1
+    value *= y0
+    term = t3 - 2 * t2             # h10
+    term += t
+    term *= d0
+    value += term
+    value -= p * y1
+    term = t3 - t2                 # h11
+    term *= d1
+    value += term
+    q = 6 * t2
+    q -= 6 * t
+    slope = q * y0
+    term = t2x3 - 4 * t            # dh10/dt
+    term += 1
+    term *= d0
+    slope += term
+    slope -= q * y1
+    term = t2x3 - 2 * t            # dh11/dt
+    term *= d1
+    slope += term
+    slope /= spacing
     return value, slope
 
 
