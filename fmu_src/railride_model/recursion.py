@@ -19,6 +19,24 @@ import numpy as np
 _MAX_PRODUCT = 131072
 #: longest block whose sub-blocks' start states follow one by one [-]
 _NESTED = 1024
+#: states of fewer numbers (the track's 2) are rearranged one number at a time: numpy copies
+#: rows of 2 numbers one call a row (a track block's recursion took 16 % less time this way,
+#: measured); rows of the vehicle's 16 numbers copy faster whole
+_NARROW = 4
+
+
+def _swap_blocks(a: np.ndarray, out: np.ndarray, add: bool = False) -> None:
+    """``out[j, b] = a[b, j]`` for ``a`` of shape (blocks, steps, n), or ``+=`` with ``add``."""
+    if a.shape[2] < _NARROW:
+        for c in range(a.shape[2]):
+            if add:
+                out[:, :, c] += a[:, :, c].T
+            else:
+                out[:, :, c] = a[:, :, c].T
+    elif add:
+        out += a.swapaxes(0, 1)
+    else:
+        out[...] = a.swapaxes(0, 1)
 
 
 def unthreaded_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -89,14 +107,14 @@ class BlockRecursion:
         nested = count > _NESTED
         length = (round(count ** (1 / 3)) if nested else math.isqrt(count - 1)) + 1
         blocks = -(-count // length)
-        # u[j, b] is step j of sub-block b: the sub-blocks side by side, contiguous per step
+        # z[j, b] is step j of sub-block b: the sub-blocks side by side, contiguous per step
         u = np.zeros((blocks * length, n))
         u[:count] = forcing
-        u = np.ascontiguousarray(u.reshape(blocks, length, n).swapaxes(0, 1))
+        z = np.empty((length, blocks, n))
+        _swap_blocks(u.reshape(blocks, length, n), z)
         lifted, phi_l = self._lifted(length)
         phi_t = self.Phi.T
         # responses from rest within each sub-block, all sub-blocks at once
-        z = u
         for j in range(1, length):
             z[j] += z[j - 1] @ phi_t
         # start state of each sub-block: s_(b+1) = Phi^L s_b + z_(b, L-1)
@@ -114,5 +132,5 @@ class BlockRecursion:
                 starts[b] = s
                 s = s @ phi_l + last[b]
         x = unthreaded_matmul(starts, lifted).reshape(blocks, length, n)
-        x += z.swapaxes(0, 1)
+        _swap_blocks(z, x, add=True)
         return x.reshape(-1, n)[:count]
