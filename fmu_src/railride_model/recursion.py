@@ -26,7 +26,8 @@ _NARROW = 4
 
 
 def _swap_blocks(a: np.ndarray, out: np.ndarray, add: bool = False) -> None:
-    """``out[j, b] = a[b, j]`` for ``a`` of shape (blocks, steps, n), or ``+=`` with ``add``."""
+    """``out[i, j] = a[j, i]`` (the first two axes of a 3-d ``a`` swapped), or ``+=`` with
+    ``add``."""
     if a.shape[2] < _NARROW:
         for c in range(a.shape[2]):
             if add:

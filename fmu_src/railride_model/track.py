@@ -540,7 +540,9 @@ class TrackGenerator:
         still start where the last query did; :meth:`forget_before` once they caught up)."""
         s = np.asarray(s, dtype=float)
         u = s / self.grid_spacing
-        lo, hi = float(u.min(initial=np.inf)), float(u.max(initial=-np.inf))
+        if u.size == 0:
+            return u.copy(), u.copy()
+        lo, hi = float(u.min()), float(u.max())
         # a NaN makes the minimum NaN
         if not (lo >= self._first and hi < np.inf):
             raise ValueError(
