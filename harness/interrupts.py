@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 from contextlib import contextmanager
 from typing import Iterator
 
@@ -92,9 +93,36 @@ def interrupt_on_signals() -> Iterator[None]:
 
 
 class SignalStop(threading.Event):
-    """A stop event that remembers the signal that set it."""
+    """A stop event that remembers the signal that set it.
+
+    A signal only marks it (:meth:`mark`), taking no lock: a handler runs in the main thread
+    between two of its instructions, and ``Event.set`` takes the event's lock, which the main
+    thread holds for a few instructions of every ``wait``; a signal arriving then left the
+    process waiting for itself for ever (a paced ``--live`` run waits on its stop about a
+    thousand times a second: one Ctrl-C in many hung). :meth:`is_set` reads the mark, and
+    :meth:`wait` looks at it every :attr:`POLL_S`.
+    """
 
     signal_name: str | None = None
+    #: longest a wait goes without looking at a signal's mark [s]
+    POLL_S = 0.05
+
+    def mark(self, signum: int) -> None:
+        """What a signal handler does: note the signal, take no lock."""
+        self.signal_name = signal.Signals(signum).name
+
+    def is_set(self) -> bool:
+        return self.signal_name is not None or super().is_set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self.is_set():
+            left = self.POLL_S if deadline is None else min(self.POLL_S,
+                                                            deadline - time.monotonic())
+            if left <= 0:
+                return False
+            super().wait(left)
+        return True
 
     @property
     def reason(self) -> str:
@@ -112,8 +140,7 @@ def stop_on_signals(stop: SignalStop | None = None) -> Iterator[SignalStop]:
     stop = SignalStop() if stop is None else stop
 
     def handler(signum, _frame):
-        stop.signal_name = signal.Signals(signum).name
-        stop.set()
+        stop.mark(signum)
 
     with _handled_by(handler):
         yield stop

@@ -4,6 +4,10 @@ and the one-line errors and exit codes of :func:`railride.cli.main`."""
 import importlib
 import os
 import signal
+import subprocess
+import sys
+import threading
+import time
 import types
 
 import pytest
@@ -150,6 +154,44 @@ def test_signals_raise_interrupted_or_set_the_stop_event():
             signal.sigtimedwait([], 0.5)
         assert stop.is_set() and stop.reason == "interrupted by SIGINT"
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_a_signal_while_the_stop_is_waited_on_sets_it_without_a_deadlock():
+    """A signal that arrives while the main thread is inside the stop event's own bookkeeping
+    (``Event.wait`` holds the event's lock for a few instructions, about a thousand times a
+    second in a paced --live run) marks the stop and wakes the wait. A handler that called
+    ``Event.set`` waited there for a lock its own thread held: the process hung for ever (one
+    Ctrl-C in many). Run in a child, so that such a hang fails the test after 60 s instead of
+    holding the suite; the lock taken is CPython's ``Event._cond``, what ``wait`` takes."""
+    code = """
+import os, signal
+from railride.interrupts import stop_on_signals
+with stop_on_signals() as stop:
+    with stop._cond:  # where the main thread is for a moment of every wait()
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(1000):  # the handler runs between these instructions
+            pass
+    assert stop.wait(5.0) and stop.is_set(), "the stop was not set"
+    assert stop.reason == "interrupted by SIGINT"
+print("ok")
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0 and done.stdout == "ok\n", done.stderr
+
+
+def test_a_stop_event_waits_for_its_timeout_or_its_set():
+    """The stop's wait looks at a signal's mark in slices: it still returns False after its
+    timeout when nothing stops it, and True at once after a plain ``set``."""
+    from railride.interrupts import SignalStop
+
+    stop = SignalStop()
+    t0 = time.monotonic()
+    assert stop.wait(0.12) is False and not stop.is_set()
+    assert time.monotonic() - t0 >= 0.12  # the whole timeout, not one slice of it
+    threading.Timer(0.05, stop.set).start()
+    assert stop.wait(10.0) is True and stop.is_set() and stop.reason == (
+        "interrupted by a stop request")
 
 
 def _command(error):
